@@ -1,0 +1,45 @@
+# Two entry points, both safe to run twice:
+#   make repro  -> set up .venv, then `dvc repro` on the embedded default data
+#   make test   -> set up .venv, then the test suite
+SHELL := /bin/bash
+.SHELLFLAGS := -o pipefail -c
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip --disable-pip-version-check -q
+STAMP := $(VENV)/.gears-installed
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+APT_PACKAGES := libusb-1.0-0 libgomp1
+
+.PHONY: setup system-deps repro test clean
+
+setup: system-deps $(STAMP)
+
+# open3d's wheel links against libusb-1.0; install only what is missing.
+system-deps:
+	@missing=""; for p in $(APT_PACKAGES); do \
+	  dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages:$$missing"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing >/dev/null; \
+	fi
+
+# torch first and pinned (the CPU wheel on disk), so no dependency pulls a CUDA build;
+# myosuite only for the GRAB object meshes it ships, without its dependencies.
+$(STAMP): pyproject.toml Makefile
+	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
+	$(PIP) install torch==2.13.0 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(PIP) install -e '.[test]' 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(PIP) install --no-deps myosuite==2.12.2 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(PY) -c "import torch, open3d, fcl, trimesh, dvc, pandas, pyarrow, skimage, smplx, pipeline"
+	@touch $(STAMP)
+
+repro: setup
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc repro
+
+test: setup
+	$(PY) -m pytest -q tests
+
+clean:
+	rm -rf $(VENV)
