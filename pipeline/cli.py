@@ -36,6 +36,15 @@ def cmd_hand_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_hand_info(args: argparse.Namespace) -> int:
+    import json
+
+    from pipeline.hand.open_hand.export import hand_summary
+
+    print(json.dumps(hand_summary(_hand_data(args.model)), indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gears", description="GEARS hand-object interaction synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -47,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", required=True, help="output .png path")
     render.add_argument("--model", help="MANO-format file to draw (default: the open hand)")
     render.set_defaults(func=cmd_hand_render)
+    info = hand.add_parser("info", help="print a hand model's measurements and mesh checks")
+    info.add_argument("--model", help="MANO-format file (default: the open hand)")
+    info.set_defaults(func=cmd_hand_info)
     return parser
 
 

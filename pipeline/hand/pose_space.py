@@ -57,29 +57,33 @@ def hand_axes(rest_joints: np.ndarray) -> HandAxes:
     return HandAxes(flexion, spread=-palm_normal, opposition=-along)
 
 
-def articulate(axes: HandAxes, curl: np.ndarray, spread: np.ndarray, opposition: float,
-               thumb_flex: np.ndarray) -> np.ndarray:
-    """Pose (45,) from anatomical parameters (radians for angles).
+def articulate(axes: HandAxes, curl, spread, opposition, thumb_flex) -> np.ndarray:
+    """Poses (...,45) from anatomical parameters (radians for angles), batched.
 
-    curl (4,) per finger (index, middle, ring, pinky) in [0, 1]: MCP 85 deg, PIP 100 deg,
-    DIP 70 deg at 1; spread (4,) MCP abduction angles; opposition: thumb CMC swing;
-    thumb_flex (3,) flexion angles of thumb CMC, MCP and IP.
+    curl (...,4) per finger (index, middle, ring, pinky) in [0, 1]: MCP 85 deg, PIP 100 deg,
+    DIP 70 deg at 1; spread (...,4) MCP abduction angles; opposition (...) thumb CMC swing;
+    thumb_flex (...,3) flexion angles of thumb CMC, MCP and IP.
     """
-    rot = np.tile(np.eye(3), (16, 1, 1))
+    curl, spread, thumb_flex = (np.asarray(x, dtype=np.float64) for x in (curl, spread, thumb_flex))
+    opposition = np.asarray(opposition, dtype=np.float64)
+    lead = curl.shape[:-1]
+    rot = np.broadcast_to(np.eye(3), lead + (16, 3, 3)).copy()
+
+    def turn(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        return axis_angle_to_matrix(angle[..., None] * axis)
+
     full_curl = np.deg2rad([85.0, 100.0, 70.0])
     for i, name in enumerate(FINGERS):
-        chain = FINGER_CHAINS[name][:3]
-        for k, joint in enumerate(chain):
-            r = axis_angle_to_matrix(axes.flexion[joint] * curl[i] * full_curl[k])
+        for k, joint in enumerate(FINGER_CHAINS[name][:3]):
+            r = turn(axes.flexion[joint], curl[..., i] * full_curl[k])
             if k == 0:
-                r = r @ axis_angle_to_matrix(axes.spread * spread[i])
-            rot[joint] = r
-    thumb = FINGER_CHAINS["thumb"][:3]
-    rot[thumb[0]] = axis_angle_to_matrix(axes.opposition * opposition) @ axis_angle_to_matrix(
-        axes.flexion[thumb[0]] * thumb_flex[0])
-    rot[thumb[1]] = axis_angle_to_matrix(axes.flexion[thumb[1]] * thumb_flex[1])
-    rot[thumb[2]] = axis_angle_to_matrix(axes.flexion[thumb[2]] * thumb_flex[2])
-    return matrix_to_axis_angle(rot[1:]).reshape(45)
+                r = r @ turn(axes.spread, spread[..., i])
+            rot[..., joint, :, :] = r
+    cmc, mcp, ip = FINGER_CHAINS["thumb"][:3]
+    rot[..., cmc, :, :] = turn(axes.opposition, opposition) @ turn(axes.flexion[cmc], thumb_flex[..., 0])
+    rot[..., mcp, :, :] = turn(axes.flexion[mcp], thumb_flex[..., 1])
+    rot[..., ip, :, :] = turn(axes.flexion[ip], thumb_flex[..., 2])
+    return matrix_to_axis_angle(rot[..., 1:, :, :]).reshape(lead + (45,))
 
 
 def named_pose(axes: HandAxes, name: str) -> np.ndarray:
@@ -108,40 +112,41 @@ def sample_grasp_poses(axes: HandAxes, n: int, rng: np.random.Generator) -> np.n
     lateral, open hand), with per-finger variation and 3 deg of per-joint noise on every
     axis (so all 45 directions have variance)."""
     d = np.deg2rad
-    poses = np.empty((n, 45))
     kinds = rng.choice(len(_GRASP_TYPES), size=n, p=_GRASP_PROBS)
-    for s in range(n):
-        kind = _GRASP_TYPES[kinds[s]]
-        if kind == "power":
-            curl = np.clip(rng.uniform(0.5, 0.95) + rng.normal(0, 0.08, 4), 0, 1)
-            opp, tflex = rng.uniform(d(35), d(70)), [rng.uniform(0, d(20)), rng.uniform(d(10), d(40)), rng.uniform(d(5), d(45))]
-        elif kind == "precision":
-            curl = np.clip(np.r_[rng.uniform(0.3, 0.6), rng.uniform(0.0, 0.8, 3)], 0, 1)
-            opp, tflex = rng.uniform(d(40), d(65)), [rng.uniform(0, d(15)), rng.uniform(d(5), d(30)), rng.uniform(d(5), d(35))]
-        elif kind == "tripod":
-            curl = np.clip(np.r_[rng.uniform(0.35, 0.6, 2), rng.uniform(0.5, 1.0, 2)], 0, 1)
-            opp, tflex = rng.uniform(d(40), d(65)), [rng.uniform(0, d(15)), rng.uniform(d(10), d(30)), rng.uniform(d(10), d(35))]
-        elif kind == "lateral":
-            curl = np.clip(rng.uniform(0.7, 1.0) + rng.normal(0, 0.05, 4), 0, 1)
-            opp, tflex = rng.uniform(d(-5), d(20)), [rng.uniform(0, d(10)), rng.uniform(0, d(20)), rng.uniform(0, d(20))]
-        else:
-            curl = rng.uniform(0.0, 0.3, 4)
-            opp, tflex = rng.uniform(d(-10), d(30)), [0.0, rng.uniform(0, d(15)), rng.uniform(0, d(15))]
-        spread = rng.normal(0, d(5), 4) * (2.0 if kind == "open" else 1.0)
-        pose = articulate(axes, curl, spread, opp, np.asarray(tflex))
-        noise = rng.normal(0, d(3), (15, 3))
-        rot = axis_angle_to_matrix(pose.reshape(15, 3)) @ axis_angle_to_matrix(noise)
-        poses[s] = matrix_to_axis_angle(rot).reshape(45)
-    return poses
+    u = rng.uniform
+    # per kind: curl (n,4), opposition (n,), thumb flexion (n,3) -- all drawn, then selected
+    curl = {
+        "power": u(0.5, 0.95, (n, 1)) + rng.normal(0, 0.08, (n, 4)),
+        "precision": np.c_[u(0.3, 0.6, n), u(0.0, 0.8, (n, 3))],
+        "tripod": np.c_[u(0.35, 0.6, (n, 2)), u(0.5, 1.0, (n, 2))],
+        "lateral": u(0.7, 1.0, (n, 1)) + rng.normal(0, 0.05, (n, 4)),
+        "open": u(0.0, 0.3, (n, 4)),
+    }
+    opposition = {"power": u(d(35), d(70), n), "precision": u(d(40), d(65), n),
+                  "tripod": u(d(40), d(65), n), "lateral": u(d(-5), d(20), n), "open": u(d(-10), d(30), n)}
+    thumb = {
+        "power": np.c_[u(0, d(20), n), u(d(10), d(40), n), u(d(5), d(45), n)],
+        "precision": np.c_[u(0, d(15), n), u(d(5), d(30), n), u(d(5), d(35), n)],
+        "tripod": np.c_[u(0, d(15), n), u(d(10), d(30), n), u(d(10), d(35), n)],
+        "lateral": np.c_[u(0, d(10), n), u(0, d(20), n), u(0, d(20), n)],
+        "open": np.c_[np.zeros(n), u(0, d(15), n), u(0, d(15), n)],
+    }
+    pick = np.stack([kinds == i for i in range(len(_GRASP_TYPES))])
+    sel_curl = sum(pick[i][:, None] * curl[k] for i, k in enumerate(_GRASP_TYPES))
+    sel_opp = sum(pick[i] * opposition[k] for i, k in enumerate(_GRASP_TYPES))
+    sel_thumb = sum(pick[i][:, None] * thumb[k] for i, k in enumerate(_GRASP_TYPES))
+    spread = rng.normal(0, d(5), (n, 4)) * np.where(kinds == _GRASP_TYPES.index("open"), 2.0, 1.0)[:, None]
+    pose = articulate(axes, np.clip(sel_curl, 0, 1), spread, sel_opp, sel_thumb)
+    noise = rng.normal(0, d(3), (n, 15, 3))
+    rot = axis_angle_to_matrix(pose.reshape(n, 15, 3)) @ axis_angle_to_matrix(noise)
+    return matrix_to_axis_angle(rot).reshape(n, 45)
 
 
 def pose_pca(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """PCA of poses (N,45): (mean (45,), components (45,45) orthonormal rows by decreasing
-    variance, coefficients (N,45) so that poses = mean + coeffs @ components)."""
+    """PCA of poses (N,45): mean (45,), components (45,45) orthonormal rows by decreasing
+    variance (poses ~ mean + coeffs @ components), and the variance along each (45,)."""
     mean = poses.mean(0)
-    centred = poses - mean
-    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    _, sing, vt = np.linalg.svd(poses - mean, full_matrices=False)
     # deterministic sign: largest-magnitude entry of each component positive
     signs = np.sign(vt[np.arange(len(vt)), np.abs(vt).argmax(1)])
-    vt = vt * signs[:, None]
-    return mean, vt, centred @ vt.T
+    return mean, vt * signs[:, None], sing**2 / (len(poses) - 1)

@@ -51,11 +51,11 @@ def build_open_hand(params: OpenHandParams = OpenHandParams()) -> HandModelData:
     shapedirs = shape_displacements(vertices, group_weights(weights, digits), digits)
     rest21 = np.concatenate([joints16, vertices[tips]])
     poses = sample_grasp_poses(hand_axes(rest21), params.pose_samples, np.random.default_rng(params.seed))
-    mean, components, coeffs = pose_pca(poses)
+    mean, components, variance = pose_pca(poses)
     return HandModelData(
         v_template=vertices, faces=faces, shapedirs=shapedirs,
         posedirs=np.zeros((len(vertices), 3, 135)), j_regressor=regressor, weights=weights,
         parents=np.asarray(PARENTS_16, dtype=np.int64), joints=joints16,
         hands_components=components, hands_mean=mean, tip_vertex_ids=tips,
-        extra={"hands_coeffs": coeffs.astype(np.float32), "model_name": "gears-open-hand-right-v1"},
+        extra={"hands_variance": variance, "model_name": "gears-open-hand-right-v1"},
     )

@@ -1,0 +1,56 @@
+"""`dvc repro` on a fresh copy of the repository, through DVC's Python API."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from dvc.repo import Repo
+
+from pipeline.hand.model_file import read_hand_model
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def repo_copy(tmp_path, monkeypatch):
+    """The tracked files of this checkout in a new git repo (like a fresh clone)."""
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                           cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    dest = tmp_path / "repo"
+    for name in files:
+        src = ROOT / name
+        if src.is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / name)
+    for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
+                ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
+        subprocess.run(cmd, cwd=dest, check=True)
+    # stage commands run `python`: make it this interpreter
+    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.chdir(dest)
+    return dest
+
+
+def test_repro_builds_the_hand_then_is_up_to_date(repo_copy):
+    with Repo(str(repo_copy)) as repo:
+        ran = repo.reproduce()
+        assert [s.addressing for s in ran] == ["hand_model"]
+        model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
+        metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
+        assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
+        assert (repo_copy / "data/hand/open_hand_right.png").stat().st_size > 10_000
+        start = time.perf_counter()
+        again = repo.reproduce()
+        assert again == [] and time.perf_counter() - start < 3.0
+        assert repo.status() == {}
+    # the same params give the same bytes as the lock file recorded in this checkout
+    lock = (ROOT / "dvc.lock").read_text()
+    with Repo(str(repo_copy)) as repo:
+        assert (repo_copy / "dvc.lock").read_text() == lock
