@@ -11,7 +11,8 @@ stages:
     params:
       - hand_model
     outs:
-      - data/hand
+      - data/hand/open_hand_right.pkl
+      - plots/open_hand_right.png
     metrics:
       - metrics/hand_model.json:
           cache: false

@@ -1,7 +1,7 @@
 """DVC stage `hand_model`: build the open MANO-format right hand.
 
 Reads params.yaml `hand_model`; writes data/hand/open_hand_right.pkl (the model every later
-stage loads through `hand.model_path` by default), data/hand/open_hand_right.png (a render
+stage loads through `hand.model_path` by default), plots/open_hand_right.png (a render
 at rest and in poses) and metrics/hand_model.json (its measurements).
 """
 
@@ -20,7 +20,7 @@ from pipeline.params import load_params, section
 
 OUT_DIR = Path("data/hand")
 MODEL_FILE = OUT_DIR / "open_hand_right.pkl"
-RENDER_FILE = OUT_DIR / "open_hand_right.png"
+RENDER_FILE = Path("plots/open_hand_right.png")
 METRICS_FILE = Path("metrics/hand_model.json")
 
 log = logging.getLogger("stages.hand_model")

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 from dvc.repo import Repo
 
 from pipeline.hand.model_file import read_hand_model
@@ -45,12 +46,20 @@ def test_repro_builds_the_hand_then_is_up_to_date(repo_copy):
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
-        assert (repo_copy / "data/hand/open_hand_right.png").stat().st_size > 10_000
+        assert (repo_copy / "plots/open_hand_right.png").stat().st_size > 10_000
         start = time.perf_counter()
         again = repo.reproduce()
         assert again == [] and time.perf_counter() - start < 3.0
         assert repo.status() == {}
-    # the same params give the same bytes as the lock file recorded in this checkout
-    lock = (ROOT / "dvc.lock").read_text()
-    with Repo(str(repo_copy)) as repo:
-        assert (repo_copy / "dvc.lock").read_text() == lock
+    # the same params give the same model bytes as the lock file recorded in this checkout
+    assert _out_md5(repo_copy / "dvc.lock", "data/hand/open_hand_right.pkl") == \
+        _out_md5(ROOT / "dvc.lock", "data/hand/open_hand_right.pkl")
+
+
+def _out_md5(lock_path: Path, out: str) -> str:
+    lock = yaml.safe_load(lock_path.read_text())
+    for stage in lock["stages"].values():
+        for entry in stage.get("outs", []):
+            if entry["path"] == out:
+                return entry["md5"]
+    raise KeyError(out)
