@@ -16,3 +16,54 @@ stages:
     metrics:
       - metrics/hand_model.json:
           cache: false
+  objects:
+    cmd: python -m stages.objects
+    deps:
+      - stages/objects.py
+      - pipeline/data/objects.py
+      - pipeline/data/splits.py
+    params:
+      - objects
+    outs:
+      - data/objects
+  raw_mocap:
+    cmd: python -m stages.raw_mocap
+    deps:
+      - stages/raw_mocap.py
+      - data/objects
+      - ${hand.model_path}
+      - pipeline/data/grab.py
+      - pipeline/data/records.py
+      - pipeline/data/synth/grasps.py
+      - pipeline/data/synth/sequences.py
+      - pipeline/data/synth/mocap.py
+      - pipeline/geometry/object_field.py
+      - pipeline/hand
+    params:
+      - data
+      - hand.model_path
+      - raw_mocap
+    outs:
+      - data/raw_mocap
+    metrics:
+      - metrics/raw_mocap.json:
+          cache: false
+  static_grasps:
+    cmd: python -m stages.static_grasps
+    deps:
+      - stages/static_grasps.py
+      - data/objects
+      - ${hand.model_path}
+      - pipeline/data/obman.py
+      - pipeline/data/synth/grasps.py
+      - pipeline/data/synth/static.py
+      - pipeline/geometry/object_field.py
+      - pipeline/hand
+    params:
+      - hand.model_path
+      - static_grasps
+    outs:
+      - data/static_grasps
+    metrics:
+      - metrics/static_grasps.json:
+          cache: false

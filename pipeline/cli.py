@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from pipeline.data.records import DataFormatError
 from pipeline.hand.model_file import HandModelFileError
 from pipeline.safe_pickle import UnsafePickleError
 
@@ -45,6 +46,45 @@ def cmd_hand_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_data_synth(args: argparse.Namespace) -> int:
+    from pipeline.data.objects import folder_objects, write_library
+    from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
+    from pipeline.hand.open_hand.build import build_open_hand
+    from pipeline.hand.model_file import write_hand_model
+
+    out = Path(args.out)
+    library = out / "objects"
+    write_library(folder_objects(args.objects), library, sample_points=8192, seed=args.seed)
+    hand = args.hand
+    if hand is None:
+        hand = write_hand_model(build_open_hand(), out / "hand" / "open_hand_right.pkl")
+    rows = synthesize_mocap(library, hand, out, MocapParams(
+        seed=args.seed, sequences_per_train_object=args.sequences, sequences_per_heldout_object=args.sequences,
+        workers=args.workers))
+    print(f"wrote {int(rows['written'].sum())} of {len(rows)} sequences to {out / 'grab'}")
+    return 0
+
+
+def cmd_data_show(args: argparse.Namespace) -> int:
+    from pipeline.data.synth.show import grasp_panels, sequence_panels
+    from pipeline.hand.render import render_meshes
+
+    panels = []
+    if Path(args.grasps).is_dir():
+        panels += grasp_panels(Path(args.grasps), Path(args.hand), args.count)
+    if Path(args.mocap).is_dir():
+        panels += sequence_panels(Path(args.mocap), Path(args.hand), sequences=2, frames=args.count)
+    if not panels:
+        raise SystemExit(f"gears: error: nothing to show in {args.grasps} or {args.mocap}")
+    rows = [panels[i:i + args.count] for i in range(0, len(panels), args.count)]
+    out = Path(args.out)
+    for r, row in enumerate(rows):
+        target = out if len(rows) == 1 else out.with_name(f"{out.stem}_{r}{out.suffix}")
+        render_meshes(row, target, views=((30.0, -60.0),))
+        print(f"wrote {target}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gears", description="GEARS hand-object interaction synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -59,6 +99,23 @@ def build_parser() -> argparse.ArgumentParser:
     info = hand.add_parser("info", help="print a hand model's measurements and mesh checks")
     info.add_argument("--model", help="MANO-format file (default: the open hand)")
     info.set_defaults(func=cmd_hand_info)
+
+    data = sub.add_parser("data", help="datasets").add_subparsers(dest="data_command", required=True)
+    synth = data.add_parser("synth", help="synthesize GRAB-format MoCap on a folder of meshes")
+    synth.add_argument("--objects", required=True, help="folder of ply/obj/stl meshes (metres)")
+    synth.add_argument("--out", required=True, help="output GRAB root (gets grab/, tools/, objects/)")
+    synth.add_argument("--sequences", type=int, default=8, help="sequences per object")
+    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--hand", help="MANO-format right hand (default: the open hand)")
+    synth.add_argument("--workers", type=int, default=2)
+    synth.set_defaults(func=cmd_data_synth)
+    show = data.add_parser("show", help="contact sheet of synthesized grasps and sequence frames")
+    show.add_argument("--out", required=True, help="output .png")
+    show.add_argument("--grasps", default="data/static_grasps", help="ObMan-layout static grasps root")
+    show.add_argument("--mocap", default="data/raw_mocap", help="GRAB-layout root")
+    show.add_argument("--hand", default="data/hand/open_hand_right.pkl")
+    show.add_argument("--count", type=int, default=5, help="panels per row")
+    show.set_defaults(func=cmd_data_show)
     return parser
 
 
@@ -66,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (HandModelFileError, UnsafePickleError, FileNotFoundError) as exc:
+    except (HandModelFileError, UnsafePickleError, FileNotFoundError, DataFormatError) as exc:
         print(f"gears: error: {exc}", file=sys.stderr)
         return 2
 

@@ -27,3 +27,15 @@ def section(params: dict[str, Any], name: str, source: str = "params.yaml") -> d
     if name not in params or not isinstance(params[name], dict):
         raise SystemExit(f"{source}: missing section '{name}'")
     return params[name]
+
+
+def dataclass_params(cls, cfg: dict[str, Any], name: str, source: str = "params.yaml"):
+    """Build the frozen params dataclass ``cls`` from a section; unknown keys are an error.
+    Lists become tuples (the dataclasses are hashable)."""
+    import dataclasses
+
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(cfg) - known)
+    if unknown:
+        raise SystemExit(f"{source}: unknown key(s) in {name}: {', '.join(unknown)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})

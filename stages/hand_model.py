@@ -7,7 +7,6 @@ at rest and in poses) and metrics/hand_model.json (its measurements).
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import sys
 import time
@@ -16,7 +15,7 @@ from pathlib import Path
 from pipeline.hand.model_file import write_hand_model
 from pipeline.hand.open_hand.build import OpenHandParams, build_open_hand
 from pipeline.hand.open_hand.export import hand_summary, render_hand, write_summary
-from pipeline.params import load_params, section
+from pipeline.params import dataclass_params, load_params, section
 
 OUT_DIR = Path("data/hand")
 MODEL_FILE = OUT_DIR / "open_hand_right.pkl"
@@ -26,17 +25,9 @@ METRICS_FILE = Path("metrics/hand_model.json")
 log = logging.getLogger("stages.hand_model")
 
 
-def open_hand_params(cfg: dict) -> OpenHandParams:
-    known = {f.name for f in dataclasses.fields(OpenHandParams)}
-    unknown = sorted(set(cfg) - known)
-    if unknown:
-        raise SystemExit(f"params.yaml: unknown key(s) in hand_model: {', '.join(unknown)}")
-    return OpenHandParams(**cfg)
-
-
 def main() -> int:
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    params = open_hand_params(section(load_params(), "hand_model"))
+    params = dataclass_params(OpenHandParams, section(load_params(), "hand_model"), "hand_model")
     start = time.perf_counter()
     data = build_open_hand(params)
     write_hand_model(data, MODEL_FILE)

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import yaml
 from dvc.repo import Repo
@@ -30,6 +31,12 @@ def repo_copy(tmp_path, monkeypatch):
         if src.is_file():
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dest / name)
+    # tiny params: primitives, a few sequences and grasps
+    params = yaml.safe_load((dest / "params.yaml").read_text())
+    params["objects"].update(source="primitives", sample_points=2048)
+    params["raw_mocap"].update(objects=list(TINY_OBJECTS), sequences_per_train_object=1, subjects=2, workers=1)
+    params["static_grasps"].update(grasps_per_object=1, workers=1)
+    (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
         subprocess.run(cmd, cwd=dest, check=True)
@@ -39,10 +46,19 @@ def repo_copy(tmp_path, monkeypatch):
     return dest
 
 
-def test_repro_builds_the_hand_then_is_up_to_date(repo_copy):
+TINY_OBJECTS = ("cylinder_can", "box_flat")
+
+
+def _set_param(repo_dir: Path, section: str, key: str, value) -> None:
+    params = yaml.safe_load((repo_dir / "params.yaml").read_text())
+    params[section][key] = value
+    (repo_dir / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
-        assert [s.addressing for s in ran] == ["hand_model"]
+        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps"}
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
@@ -51,6 +67,11 @@ def test_repro_builds_the_hand_then_is_up_to_date(repo_copy):
         again = repo.reproduce()
         assert again == [] and time.perf_counter() - start < 3.0
         assert repo.status() == {}
+        manifest = pd.read_parquet(repo_copy / "data/raw_mocap/manifest.parquet")
+        assert set(manifest["object"]) == set(TINY_OBJECTS)
+        # a MoCap param re-runs raw_mocap only
+        _set_param(repo_copy, "raw_mocap", "release_fraction", 0.0)
+        assert [s.addressing for s in repo.reproduce()] == ["raw_mocap"]
     # the same params give the same model bytes as the lock file recorded in this checkout
     assert _out_md5(repo_copy / "dvc.lock", "data/hand/open_hand_right.pkl") == \
         _out_md5(ROOT / "dvc.lock", "data/hand/open_hand_right.pkl")

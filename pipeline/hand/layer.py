@@ -113,3 +113,15 @@ def load_hand_model(path: str | Path, side: str = "right", *, num_pca_comps: int
     return the posing module; see :class:`HandModel` for the options."""
     return HandModel(read_hand_model(path), side=side, num_pca_comps=num_pca_comps,
                      flat_hand_mean=flat_hand_mean, dtype=dtype)
+
+
+def model_with_template(data: HandModelData, template: np.ndarray, side: str = "right",
+                        dtype: torch.dtype = torch.float64) -> HandModel:
+    """The model with a subject's shaped template (V,3) in place of its own, as GRAB's
+    ``vtemp`` (and smplx's ``v_template=``) use it; a left template is given in the left
+    hand's coordinates (it is mirrored back onto the right model)."""
+    import dataclasses
+
+    right_template = template if side == "right" else template * np.array([-1.0, 1.0, 1.0])
+    return HandModel(dataclasses.replace(data, v_template=np.asarray(right_template, dtype=np.float64)),
+                     side=side, dtype=dtype)

@@ -70,10 +70,10 @@ def skin(vertices: torch.Tensor, frames: torch.Tensor, rest_joints: torch.Tensor
     vertices (B,V,3) (shaped and pose-corrected), frames (B,J,4,4) from
     :func:`forward_kinematics`, rest_joints (B,J,3), weights (V,J) -> (B,V,3).
     """
-    rel = frames.clone()
-    rel[..., :3, 3] = frames[..., :3, 3] - (frames[..., :3, :3] @ rest_joints[..., None])[..., 0]
+    rot = frames[..., :3, :3]
+    rel = torch.cat([rot, (frames[..., :3, 3] - (rot @ rest_joints[..., None])[..., 0])[..., None]], -1)  # (B,J,3,4)
     blended = torch.einsum("vj,bjrc->bvrc", weights, rel)
-    return (blended[..., :3, :3] @ vertices[..., None])[..., 0] + blended[..., :3, 3]
+    return (blended[..., :3] @ vertices[..., None])[..., 0] + blended[..., 3]
 
 
 def lbs(betas: torch.Tensor, full_pose: torch.Tensor, v_template: torch.Tensor,

@@ -57,6 +57,48 @@ def hand_axes(rest_joints: np.ndarray) -> HandAxes:
     return HandAxes(flexion, spread=-palm_normal, opposition=-along)
 
 
+FULL_CURL_DEG = (85.0, 100.0, 70.0)  # MCP, PIP, DIP flexion of a finger at curl 1
+
+
+def articulate_joints(axes: HandAxes, flexion, spread, opposition) -> np.ndarray:
+    """Poses (...,45) from per-joint flexion angles, batched (radians).
+
+    flexion (...,15) for joints 1..15 (MANO order; the thumb's CMC, MCP, IP are 13..15);
+    spread (...,4) MCP abduction of index, middle, ring, pinky; opposition (...) the
+    thumb CMC's swing in front of the palm (applied before its flexion).
+    """
+    flexion, spread = np.asarray(flexion, dtype=np.float64), np.asarray(spread, dtype=np.float64)
+    opposition = np.asarray(opposition, dtype=np.float64)
+    lead = flexion.shape[:-1]
+    rot = np.broadcast_to(np.eye(3), lead + (16, 3, 3)).copy()
+
+    def turn(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        return axis_angle_to_matrix(angle[..., None] * axis)
+
+    for joint in range(1, 16):
+        rot[..., joint, :, :] = turn(axes.flexion[joint], flexion[..., joint - 1])
+    for i, name in enumerate(FINGERS):
+        mcp = FINGER_CHAINS[name][0]
+        rot[..., mcp, :, :] = rot[..., mcp, :, :] @ turn(axes.spread, spread[..., i])
+    cmc = FINGER_CHAINS["thumb"][0]
+    rot[..., cmc, :, :] = turn(axes.opposition, opposition) @ rot[..., cmc, :, :]
+    return matrix_to_axis_angle(rot[..., 1:, :, :]).reshape(lead + (45,))
+
+
+def curl_flexion(curl, thumb_flex) -> np.ndarray:
+    """Per-joint flexion (...,15) from finger curls (...,4) (index, middle, ring, pinky)
+    and thumb CMC/MCP/IP flexion angles (...,3)."""
+    curl, thumb_flex = np.asarray(curl, dtype=np.float64), np.asarray(thumb_flex, dtype=np.float64)
+    flex = np.zeros(curl.shape[:-1] + (15,))
+    full = np.deg2rad(FULL_CURL_DEG)
+    for i, name in enumerate(FINGERS):
+        for k, joint in enumerate(FINGER_CHAINS[name][:3]):
+            flex[..., joint - 1] = curl[..., i] * full[k]
+    for k, joint in enumerate(FINGER_CHAINS["thumb"][:3]):
+        flex[..., joint - 1] = thumb_flex[..., k]
+    return flex
+
+
 def articulate(axes: HandAxes, curl, spread, opposition, thumb_flex) -> np.ndarray:
     """Poses (...,45) from anatomical parameters (radians for angles), batched.
 
@@ -64,26 +106,7 @@ def articulate(axes: HandAxes, curl, spread, opposition, thumb_flex) -> np.ndarr
     DIP 70 deg at 1; spread (...,4) MCP abduction angles; opposition (...) thumb CMC swing;
     thumb_flex (...,3) flexion angles of thumb CMC, MCP and IP.
     """
-    curl, spread, thumb_flex = (np.asarray(x, dtype=np.float64) for x in (curl, spread, thumb_flex))
-    opposition = np.asarray(opposition, dtype=np.float64)
-    lead = curl.shape[:-1]
-    rot = np.broadcast_to(np.eye(3), lead + (16, 3, 3)).copy()
-
-    def turn(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        return axis_angle_to_matrix(angle[..., None] * axis)
-
-    full_curl = np.deg2rad([85.0, 100.0, 70.0])
-    for i, name in enumerate(FINGERS):
-        for k, joint in enumerate(FINGER_CHAINS[name][:3]):
-            r = turn(axes.flexion[joint], curl[..., i] * full_curl[k])
-            if k == 0:
-                r = r @ turn(axes.spread, spread[..., i])
-            rot[..., joint, :, :] = r
-    cmc, mcp, ip = FINGER_CHAINS["thumb"][:3]
-    rot[..., cmc, :, :] = turn(axes.opposition, opposition) @ turn(axes.flexion[cmc], thumb_flex[..., 0])
-    rot[..., mcp, :, :] = turn(axes.flexion[mcp], thumb_flex[..., 1])
-    rot[..., ip, :, :] = turn(axes.flexion[ip], thumb_flex[..., 2])
-    return matrix_to_axis_angle(rot[..., 1:, :, :]).reshape(lead + (45,))
+    return articulate_joints(axes, curl_flexion(curl, thumb_flex), spread, opposition)
 
 
 def named_pose(axes: HandAxes, name: str) -> np.ndarray:

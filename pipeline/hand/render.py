@@ -17,13 +17,16 @@ from pipeline.atomic import atomic_path  # noqa: E402
 _SKIN = np.array([0.90, 0.72, 0.60])
 
 
-def shade_faces(vertices: np.ndarray, faces: np.ndarray, light: np.ndarray) -> np.ndarray:
-    """Per-face RGB (F,3) from Lambert shading of a unit ``light`` direction (3,)."""
+def shade_faces(vertices: np.ndarray, faces: np.ndarray, light: np.ndarray,
+                base: np.ndarray | None = None) -> np.ndarray:
+    """Per-face RGB (F,3) from Lambert shading of a unit ``light`` direction (3,); base:
+    per-face colours (F,3) (default skin)."""
     tri = vertices[faces]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
     lambert = np.clip(n @ light, 0.0, 1.0)
-    return np.clip(_SKIN[None] * (0.35 + 0.65 * lambert[:, None]), 0, 1)
+    colour = _SKIN[None] if base is None else base
+    return np.clip(colour * (0.35 + 0.65 * lambert[:, None]), 0, 1)
 
 
 def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str | Path,
@@ -31,14 +34,16 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
                   points: Sequence[np.ndarray | None] | None = None) -> Path:
     """Draw meshes side by side, one row per view, and write a PNG atomically.
 
-    panels: (title, vertices (V,3) metres, faces (F,3)); views: (elevation, azimuth) in
-    degrees, one row each; points: optional (K,3) markers per panel (e.g. joints).
+    panels: (title, vertices (V,3) metres, faces (F,3)[, face colours (F,3)]); views:
+    (elevation, azimuth) in degrees, one row each; points: optional (K,3) markers per panel.
     """
     out = Path(out)
     n = len(panels)
     fig = plt.figure(figsize=(3.2 * n, 3.2 * len(views)), dpi=110)
     for row, (elev, azim) in enumerate(views):
-        for col, (title, v, f) in enumerate(panels):
+        for col, panel in enumerate(panels):
+            title, v, f = panel[:3]
+            base = panel[3] if len(panel) > 3 else None
             ax = fig.add_subplot(len(views), n, row * n + col + 1, projection="3d")
             view_dir = _view_direction(elev, azim)
             light = view_dir + np.array([0.0, 0.0, 0.3])
@@ -47,7 +52,8 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
             # painter's order: far faces first
             depth = (v[f].mean(1) - centre) @ view_dir
             order = np.argsort(depth)
-            coll = Poly3DCollection(v[f[order]], facecolors=shade_faces(v, f[order], light),
+            coll = Poly3DCollection(v[f[order]], facecolors=shade_faces(v, f[order], light,
+                                                                        None if base is None else base[order]),
                                     edgecolors=(0, 0, 0, 0.06), linewidths=0.2)
             ax.add_collection3d(coll)
             if points is not None and points[col] is not None:

@@ -1,0 +1,69 @@
+"""Contact sheets of synthetic data: hand (skin) on object (blue), so a person can judge them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+
+from pipeline.data.grab import iter_grab
+from pipeline.data.obman import iter_obman
+from pipeline.hand.layer import HandModel, model_with_template
+from pipeline.hand.model_file import read_hand_model
+from pipeline.hand.render import render_meshes
+
+_OBJECT = np.array([0.45, 0.6, 0.85])
+_SKIN = np.array([0.90, 0.72, 0.60])
+
+
+def scene(hand_v: np.ndarray, hand_f: np.ndarray, obj_v: np.ndarray, obj_f: np.ndarray):
+    """Merged (vertices, faces, face colours) of a hand and an object."""
+    v = np.concatenate([hand_v, obj_v])
+    f = np.concatenate([hand_f, obj_f + len(hand_v)])
+    colours = np.concatenate([np.tile(_SKIN, (len(hand_f), 1)), np.tile(_OBJECT, (len(obj_f), 1))])
+    return v, f, colours
+
+
+def sequence_panels(grab_root: Path, model_path: Path, sequences: int, frames: int) -> list:
+    data = read_hand_model(model_path)
+    panels, seen = [], set()
+    for rec in iter_grab(grab_root):
+        if rec.name in seen or rec.contact is None:
+            continue
+        own = np.isin(rec.contact, (22,) + tuple(range(41, 56)) if rec.side == "right" else (21,) + tuple(range(26, 41)))
+        if not own.any():
+            continue
+        seen.add(rec.name)
+        mesh = trimesh.load(rec.object_mesh, process=False)
+        grasp = int(np.argmax(own.any(1)))
+        picks = np.unique(np.linspace(0, rec.num_frames - 1, frames).astype(int).tolist() + [grasp])[:frames + 1]
+        model = model_with_template(data, rec.hand_template, rec.side)
+        for i in picks:
+            with torch.no_grad():
+                out = model(torch.as_tensor(rec.global_orient[i:i + 1]), torch.as_tensor(rec.hand_pose[i:i + 1]),
+                            transl=torch.as_tensor(rec.transl[i:i + 1]))
+            hv = out.vertices[0].numpy()
+            ov = mesh.vertices @ rec.object_rotation[i].T + rec.object_translation[i]
+            panels.append((f"{rec.name} f{i}", *scene(hv, model.faces.numpy(), ov, mesh.faces)))
+        if len(seen) >= sequences:
+            break
+    return panels
+
+
+def grasp_panels(obman_root: Path, model_path: Path, count: int) -> list:
+    data = read_hand_model(model_path)
+    models = {side: HandModel(data, side=side, dtype=torch.float64) for side in ("right", "left")}
+    panels = []
+    for rec, scale in iter_obman(obman_root, "train", hand_model_path=model_path):
+        mesh = trimesh.load(rec.object_mesh, process=False)
+        ov = scale * mesh.vertices @ rec.object_rotation[0].T + rec.object_translation[0]
+        model = models[rec.side]
+        with torch.no_grad():
+            out = model(torch.as_tensor(rec.global_orient), torch.as_tensor(rec.hand_pose),
+                        betas=torch.as_tensor(rec.betas)[None], transl=torch.as_tensor(rec.transl))
+        panels.append((f"{rec.object_name} ({rec.side})", *scene(out.vertices[0].numpy(), model.faces.numpy(), ov, mesh.faces)))
+        if len(panels) >= count:
+            break
+    return panels

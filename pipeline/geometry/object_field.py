@@ -1,0 +1,77 @@
+"""Signed distance to an object surface on open3d's RaycastingScene.
+
+Watertight meshes use the scene's signed distance (inside negative). For meshes that are
+not watertight the inside test is unreliable, so the sign comes from the closest
+triangle's normal: ``sign((p - closest) . n)`` on the unsigned distance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import open3d as o3d
+import trimesh
+from scipy.ndimage import map_coordinates
+
+
+class ObjectField:
+    """Distance queries against one object mesh in its own frame (metres).
+
+    ``signed_distance`` is exact (about 2 us a point). With ``grid_pitch`` set, a signed
+    distance grid over the object's bounds plus ``grid_margin`` is sampled once and
+    ``fast_signed_distance`` interpolates it trilinearly (exact on flat regions, ~0.1 mm
+    off on curved ones at 2.5 mm pitch; beyond the grid it adds the distance to the grid).
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, watertight: bool | None = None,
+                 grid_pitch: float | None = None, grid_margin: float = 0.04) -> None:
+        self.watertight = bool(mesh.is_watertight) if watertight is None else watertight
+        self._scene = o3d.t.geometry.RaycastingScene()
+        legacy = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(mesh.vertices, np.float64)),
+                                           o3d.utility.Vector3iVector(np.asarray(mesh.faces, np.int32)))
+        self._scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(legacy))
+        self._grid = None
+        self._mirror = False
+        if grid_pitch is not None:
+            lo = mesh.bounds[0] - grid_margin
+            shape = np.ceil((mesh.bounds[1] + grid_margin - lo) / grid_pitch).astype(int) + 1
+            axes = [lo[i] + grid_pitch * np.arange(shape[i]) for i in range(3)]
+            pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+            self._grid = (lo, grid_pitch, self.signed_distance(pts))
+
+    def mirrored(self) -> "ObjectField":
+        """The field of the object mirrored by x -> -x, sharing this one's scene and grid."""
+        twin = object.__new__(ObjectField)
+        twin.__dict__.update(self.__dict__)
+        twin._mirror = not self._mirror
+        return twin
+
+    def _frame(self, points: np.ndarray) -> np.ndarray:
+        return points * np.array([-1.0, 1.0, 1.0]) if self._mirror else points
+
+    def fast_signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """Like :meth:`signed_distance`, from the precomputed grid when there is one."""
+        if self._grid is None:
+            return self.signed_distance(points)
+        points = self._frame(points)
+        lo, pitch, values = self._grid
+        flat = points.reshape(-1, 3)
+        idx = (flat - lo) / pitch
+        upper = np.asarray(values.shape) - 1
+        clamped = np.clip(idx, 0, upper)
+        d = map_coordinates(values, clamped.T, order=1, mode="nearest")
+        d = d + np.linalg.norm((idx - clamped) * pitch, axis=1)
+        return d.reshape(points.shape[:-1])
+
+    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+        """(...,3) points -> (...) signed distance in metres (negative inside)."""
+        pts = np.ascontiguousarray(self._frame(points).reshape(-1, 3), dtype=np.float32)
+        query = o3d.core.Tensor(pts)
+        if self.watertight:
+            d = self._scene.compute_signed_distance(query).numpy()
+        else:
+            closest = self._scene.compute_closest_points(query)
+            delta = pts - closest["points"].numpy()
+            dist = np.linalg.norm(delta, axis=1)
+            side = np.einsum("ij,ij->i", delta, closest["primitive_normals"].numpy())
+            d = np.where(side < 0, -dist, dist)
+        return d.reshape(points.shape[:-1]).astype(np.float64)

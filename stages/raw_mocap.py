@@ -1,0 +1,73 @@
+"""DVC stage `raw_mocap`: the MoCap sequences the pipeline learns from.
+
+With `data.source: synthetic` (default) it synthesizes GRAB-format MoCap on the object
+library into data/raw_mocap/ (GRAB's own layout: grab/s*/..., tools/...). With
+`data.source: grab` it checks the user's GRAB tree at `data.root` through the reader (bad
+files stop the stage unless `data.skip_bad`) and writes only the manifest. Both write
+data/raw_mocap/manifest.parquet and metrics/raw_mocap.json.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from pipeline.atomic import atomic_path, atomic_write_text
+from pipeline.data.grab import iter_grab
+from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
+from pipeline.params import dataclass_params, load_params, section
+
+OUT_DIR = Path("data/raw_mocap")
+METRICS = Path("metrics/raw_mocap.json")
+log = logging.getLogger("stages.raw_mocap")
+
+
+def summarize(rows: pd.DataFrame, seconds: float) -> dict:
+    written = rows[rows["written"]]
+    out = {"planned": int(len(rows)), "written": int(len(written)), "seconds": round(seconds, 1),
+           "per_split": {k: int(v) for k, v in written["split"].value_counts().items()},
+           "left_fraction": round(float((written["side"] == "left").mean()), 3) if len(written) else 0.0,
+           "frames": int(written["frames"].sum()) if len(written) else 0}
+    if len(written):
+        g = written["grasp_min_distance_mm"]
+        out["grasp_closest_mm"] = {"median": round(float(g.median()), 3), "max": round(float(g.max()), 3)}
+        out["grasp_penetration_mm"] = {"mean": round(float(written["grasp_penetration_mm"].mean()), 3),
+                                       "max": round(float(written["grasp_penetration_mm"].max()), 3)}
+        out["approach_closest_mm"] = {"min": round(float(written["approach_min_distance_mm"].min()), 2)}
+        out["grasp_types"] = {k: int(v) for k, v in written["grasp_type"].value_counts().items()}
+    return out
+
+
+def main() -> int:
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    params = load_params()
+    data = section(params, "data")
+    source = data.get("source", "synthetic")
+    start = time.perf_counter()
+    if source == "synthetic":
+        cfg = dataclass_params(MocapParams, section(params, "raw_mocap"), "raw_mocap")
+        rows = synthesize_mocap("data/objects", section(params, "hand")["model_path"], OUT_DIR, cfg)
+        summary = summarize(rows, time.perf_counter() - start)
+    elif source == "grab":
+        records = list(iter_grab(data["root"], skip_bad=bool(data.get("skip_bad", False))))
+        rows = pd.DataFrame([{"path": r.name, "side": r.side, "object": r.object_name, "frames": r.num_frames}
+                             for r in records])
+        summary = {"source": "grab", "root": str(data["root"]), "records": len(records),
+                   "seconds": round(time.perf_counter() - start, 1)}
+    else:
+        raise SystemExit(f"params.yaml: data.source must be synthetic or grab, got {source!r}"
+                         + (" (InterCap: read it with pipeline.data.intercap; it needs SMPL-X)" if source == "intercap" else ""))
+    with atomic_path(OUT_DIR / "manifest.parquet") as tmp:
+        rows.to_parquet(tmp, index=False)
+    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
+    log.info("%s", json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

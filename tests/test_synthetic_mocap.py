@@ -1,0 +1,82 @@
+"""Synthetic GRAB-format MoCap, checked by an independent reading of the files:
+GRAB's loading recipe, smplx.MANO with the subject template, GRAB's object formula."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from pipeline.data.grab import iter_grab
+from pipeline.data.objects import primitive_objects, write_library
+from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
+from pipeline.hand.mirror import mirror_hand_model
+from pipeline.hand.model_file import write_hand_model
+from tests.grab_check import check_sequence
+
+OBJECTS = ("cylinder_can", "box_flat")
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory, open_hand_path, open_hand):
+    root = tmp_path_factory.mktemp("mocap")
+    lib = root / "objects"
+    write_library([o for o in primitive_objects() if o.name in OBJECTS], lib, 4096, 0)
+    params = MocapParams(sequences_per_train_object=2, left_fraction=0.5, workers=1, subjects=3)
+    rows = synthesize_mocap(lib, open_hand_path, root / "raw", params)
+    models = root / "models"
+    write_hand_model(open_hand, models / "MANO_RIGHT.pkl")
+    write_hand_model(mirror_hand_model(open_hand), models / "MANO_LEFT.pkl")
+    return root, rows, params, lib
+
+
+def test_files_in_grab_layout(dataset):
+    root, rows, _, _ = dataset
+    raw = root / "raw"
+    assert rows["written"].all(), rows
+    assert len(rows) == 4 and set(rows["side"]) == {"left", "right"}
+    for rel in rows["path"]:
+        assert (raw / rel).is_file()
+    assert sorted(p.name for p in (raw / "tools/object_meshes/contact_meshes").iterdir()) == \
+        sorted([f"{n}.ply" for n in OBJECTS] + ["table.ply"])
+    assert len(list((raw / "tools/subject_meshes").glob("*/*_rhand.ply"))) == 3
+
+
+def test_independent_reading_finds_contact_during_grasp_only(dataset):
+    root, rows, _, _ = dataset
+    for rel, side in zip(rows["path"], rows["side"]):
+        r = check_sequence(root / "raw", root / "raw" / rel, root / "models")
+        assert r["side"] == side and not r["other_hand_contact"]
+        grasp, closest = r["contact_frames"], r["closest"]
+        assert len(grasp) > 0, rel
+        assert (closest[grasp] <= 0.003).all(), (rel, closest[grasp].max())     # touching while grasped
+        assert (closest[grasp] >= -0.003).all(), (rel, closest[grasp].min())    # penetration <= 3 mm
+        first = grasp[0]
+        assert (closest[: first // 2] > 0.003).all(), rel                         # not touching before
+        assert (closest[:first] > -0.0005).all(), rel                              # never inside before
+        t = r["object_transl"]
+        np.testing.assert_allclose(t[:first], np.broadcast_to(t[0], t[:first].shape), atol=1e-6)  # still until grasped
+
+
+def test_reader_round_trip(dataset):
+    root, rows, _, _ = dataset
+    records = {(r.name, r.side): r for r in iter_grab(root / "raw")}
+    for rel, side in zip(rows["path"], rows["side"]):
+        name = rel[len("grab/"):-len(".npz")]
+        rec = records[(name, side)]
+        data = np.load(root / "raw" / rel, allow_pickle=True)
+        hand = data["rhand" if side == "right" else "lhand"].item()["params"]
+        np.testing.assert_array_equal(rec.hand_pose, hand["fullpose"])
+        np.testing.assert_array_equal(rec.transl, hand["transl"])
+        assert rec.synthetic and rec.fps == 120.0 and rec.contact.shape[0] == rec.num_frames
+
+
+def test_same_params_same_bytes_for_any_worker_count(dataset, tmp_path, open_hand_path):
+    root, rows, params, lib = dataset
+    again = synthesize_mocap(lib, open_hand_path, tmp_path / "raw", MocapParams(**{**params.__dict__, "workers": 2}))
+    assert list(again["path"]) == list(rows["path"])
+    for rel in list(rows["path"]) + ["tools/subject_meshes/male/s1_rhand.ply"]:
+        a = hashlib.md5((root / "raw" / rel).read_bytes()).hexdigest()
+        b = hashlib.md5((tmp_path / "raw" / rel).read_bytes()).hexdigest()
+        assert a == b, rel
