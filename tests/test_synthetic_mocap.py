@@ -80,3 +80,24 @@ def test_same_params_same_bytes_for_any_worker_count(dataset, tmp_path, open_han
         a = hashlib.md5((root / "raw" / rel).read_bytes()).hexdigest()
         b = hashlib.md5((tmp_path / "raw" / rel).read_bytes()).hexdigest()
         assert a == b, rel
+
+
+def test_gears_data_show_and_synth(dataset, tmp_path, open_hand_path):
+    from matplotlib.image import imread
+
+    from pipeline.cli import main
+
+    root, *_ = dataset
+    out = tmp_path / "sheet.png"
+    assert main(["data", "show", "--out", str(out), "--grasps", str(tmp_path / "none"),
+                 "--mocap", str(root / "raw"), "--hand", str(open_hand_path), "--count", "3"]) == 0
+    sheets = sorted(tmp_path.glob("sheet*.png"))
+    assert sheets and imread(sheets[0]).shape[1] >= 3 * 300
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    next(o for o in primitive_objects() if o.name == "cylinder_can").mesh.export(meshes / "can.stl")
+    synth_out = tmp_path / "mine"
+    assert main(["data", "synth", "--objects", str(meshes), "--out", str(synth_out), "--sequences", "1",
+                 "--hand", str(open_hand_path), "--workers", "1"]) == 0
+    files = list((synth_out / "grab").glob("s*/can_*.npz"))
+    assert len(files) == 1 and (synth_out / "tools/object_meshes/contact_meshes/can.ply").is_file()

@@ -46,10 +46,10 @@ import numpy as np
 import torch
 
 from pipeline.atomic import atomic_write_bytes
-from pipeline.hand.rigid import apply_rigid
 from pipeline.data.records import DataFormatError, SequenceRecord, StaticGrasp
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from pipeline.hand.layer import HandModel, load_hand_model
+from pipeline.hand.rigid import apply_rigid
 from pipeline.safe_pickle import UnsafePickleError, load_pickle
 
 # ObMan joint k is our joint OBMAN_FROM_OURS[k]. Ours: 0 wrist; 1-3 index; 4-6 middle;

@@ -9,7 +9,7 @@ import torch
 import trimesh
 
 from pipeline.data.grab import iter_grab
-from pipeline.data.obman import iter_obman
+from pipeline.data.obman import read_obman_meta
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
 from pipeline.hand.render import render_meshes
@@ -53,10 +53,13 @@ def sequence_panels(grab_root: Path, model_path: Path, sequences: int, frames: i
 
 
 def grasp_panels(obman_root: Path, model_path: Path, count: int) -> list:
+    """``count`` grasps spread evenly over the train split's meta files."""
     data = read_hand_model(model_path)
     models = {side: HandModel(data, side=side, dtype=torch.float64) for side in ("right", "left")}
+    files = sorted((obman_root / "train" / "meta").glob("*.pkl"))
     panels = []
-    for rec, scale in iter_obman(obman_root, "train", hand_model_path=model_path):
+    for f in [files[i] for i in np.unique(np.linspace(0, len(files) - 1, count).astype(int))] if files else []:
+        rec, scale = read_obman_meta(f, hand_model_path=model_path)
         mesh = trimesh.load(rec.object_mesh, process=False)
         ov = scale * mesh.vertices @ rec.object_rotation[0].T + rec.object_translation[0]
         model = models[rec.side]
@@ -64,6 +67,4 @@ def grasp_panels(obman_root: Path, model_path: Path, count: int) -> list:
             out = model(torch.as_tensor(rec.global_orient), torch.as_tensor(rec.hand_pose),
                         betas=torch.as_tensor(rec.betas)[None], transl=torch.as_tensor(rec.transl))
         panels.append((f"{rec.object_name} ({rec.side})", *scene(out.vertices[0].numpy(), model.faces.numpy(), ov, mesh.faces)))
-        if len(panels) >= count:
-            break
     return panels
