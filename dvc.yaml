@@ -37,6 +37,7 @@ stages:
       - pipeline/data/synth/grasps.py
       - pipeline/data/synth/sequences.py
       - pipeline/data/synth/mocap.py
+      - pipeline/parallel.py
       - pipeline/geometry/object_field.py
       - pipeline/hand
     params:
@@ -57,6 +58,8 @@ stages:
       - pipeline/data/obman.py
       - pipeline/data/synth/grasps.py
       - pipeline/data/synth/static.py
+      - pipeline/data/synth/mocap.py
+      - pipeline/parallel.py
       - pipeline/geometry/object_field.py
       - pipeline/hand
     params:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import multiprocessing as mp
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,7 +17,6 @@ import numpy as np
 import pandas as pd
 import torch
 import trimesh
-from tqdm import tqdm
 
 from pipeline.atomic import atomic_path
 from pipeline.data.grab import grab_hand_entry, grab_object_entry, write_npz_deterministic
@@ -29,6 +27,7 @@ from pipeline.data.synth.sequences import INTENTS, TABLE_TOP, HandPoser, Sequenc
 from pipeline.geometry.object_field import ObjectField
 from pipeline.hand.layer import HandModel
 from pipeline.hand.model_file import read_hand_model
+from pipeline.parallel import map_jobs
 
 log = logging.getLogger(__name__)
 
@@ -206,17 +205,6 @@ def synthesize_mocap(library: str | Path, hand_model_path: str | Path, out_root:
     jobs = [(n, [s for s in specs if s.object_name == n]) for n in names]
     jobs.sort(key=lambda j: -len(j[1]))
     ctx = _WorkerContext(model_data, library, out_root, subjects, params)
-    rows = []
-    bar = tqdm(total=len(specs), desc="raw_mocap", unit="seq")
-    work = functools.partial(_run_object, ctx)
-    if params.workers <= 1:
-        for job in jobs:
-            rows += work(job)
-            bar.update(len(job[1]))
-    else:
-        with mp.get_context("spawn").Pool(params.workers) as pool:
-            for res in pool.imap_unordered(work, jobs):
-                rows += res
-                bar.update(len(res))
-    bar.close()
+    rows = map_jobs(functools.partial(_run_object, ctx), jobs, params.workers, "raw_mocap", "seq",
+                    (len(j[1]) for j in jobs))
     return pd.DataFrame(rows).sort_values("path").reset_index(drop=True)

@@ -8,7 +8,6 @@ back). Seeded per grasp, so any worker count gives the same files.
 from __future__ import annotations
 
 import functools
-import multiprocessing as mp
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,7 +15,6 @@ import numpy as np
 import pandas as pd
 import torch
 import trimesh
-from tqdm import tqdm
 
 from pipeline.data.obman import write_obman_meta
 from pipeline.data.objects import read_index
@@ -27,6 +25,7 @@ from pipeline.geometry.object_field import ObjectField
 from pipeline.geometry.rotations import mirror_axis_angle, mirror_points
 from pipeline.hand.layer import HandModel
 from pipeline.hand.model_file import read_hand_model
+from pipeline.parallel import map_jobs
 
 
 @dataclass(frozen=True)
@@ -98,17 +97,6 @@ def synthesize_static_grasps(library: str | Path, hand_model_path: str | Path, o
     ctx = {"params": params, "library": library, "out_root": out_root,
            "model_data": read_hand_model(hand_model_path), "subjects": make_subjects(params.subjects, params.seed)}
     jobs = [(i * params.grasps_per_object, n) for i, n in enumerate(names)]
-    work = functools.partial(_object_grasps, ctx)
-    rows = []
-    bar = tqdm(total=len(jobs) * params.grasps_per_object, desc="static_grasps", unit="grasp")
-    if params.workers <= 1:
-        for job in jobs:
-            rows += work(job)
-            bar.update(params.grasps_per_object)
-    else:
-        with mp.get_context("spawn").Pool(params.workers) as pool:
-            for res in pool.imap_unordered(work, jobs):
-                rows += res
-                bar.update(len(res))
-    bar.close()
+    rows = map_jobs(functools.partial(_object_grasps, ctx), jobs, params.workers, "static_grasps", "grasp",
+                    [params.grasps_per_object] * len(jobs))
     return pd.DataFrame(rows).sort_values("index").reset_index(drop=True)

@@ -1,0 +1,28 @@
+"""Fanning work out over processes with a progress bar."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from typing import Callable, Iterable, Sequence
+
+from tqdm import tqdm
+
+
+def map_jobs(work: Callable[[object], list], jobs: Sequence, workers: int, desc: str, unit: str,
+             sizes: Iterable[int]) -> list:
+    """Concatenated results of ``work(job)`` (each a list) over jobs, in ``workers``
+    spawned processes (in-process when workers <= 1). ``sizes``: items each job yields,
+    for the progress bar. Results come in completion order; callers sort them."""
+    sizes = list(sizes)
+    rows: list = []
+    with tqdm(total=sum(sizes), desc=desc, unit=unit) as bar:
+        if workers <= 1:
+            for job, size in zip(jobs, sizes):
+                rows += work(job)
+                bar.update(size)
+        else:
+            with mp.get_context("spawn").Pool(workers) as pool:
+                for res in pool.imap_unordered(work, jobs):
+                    rows += res
+                    bar.update(len(res))
+    return rows
