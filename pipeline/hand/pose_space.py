@@ -70,18 +70,13 @@ def articulate_joints(axes: HandAxes, flexion, spread, opposition) -> np.ndarray
     flexion, spread = np.asarray(flexion, dtype=np.float64), np.asarray(spread, dtype=np.float64)
     opposition = np.asarray(opposition, dtype=np.float64)
     lead = flexion.shape[:-1]
+    flex_axes = np.stack([axes.flexion[j] for j in range(1, 16)])                # (15,3)
     rot = np.broadcast_to(np.eye(3), lead + (16, 3, 3)).copy()
-
-    def turn(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        return axis_angle_to_matrix(angle[..., None] * axis)
-
-    for joint in range(1, 16):
-        rot[..., joint, :, :] = turn(axes.flexion[joint], flexion[..., joint - 1])
-    for i, name in enumerate(FINGERS):
-        mcp = FINGER_CHAINS[name][0]
-        rot[..., mcp, :, :] = rot[..., mcp, :, :] @ turn(axes.spread, spread[..., i])
+    rot[..., 1:, :, :] = axis_angle_to_matrix(flexion[..., None] * flex_axes)     # all joints at once
+    mcps = [FINGER_CHAINS[name][0] for name in FINGERS]
+    rot[..., mcps, :, :] = rot[..., mcps, :, :] @ axis_angle_to_matrix(spread[..., None] * axes.spread)
     cmc = FINGER_CHAINS["thumb"][0]
-    rot[..., cmc, :, :] = turn(axes.opposition, opposition) @ rot[..., cmc, :, :]
+    rot[..., cmc, :, :] = axis_angle_to_matrix(opposition[..., None] * axes.opposition) @ rot[..., cmc, :, :]
     return matrix_to_axis_angle(rot[..., 1:, :, :]).reshape(lead + (45,))
 
 

@@ -206,14 +206,18 @@ class GraspSynthesizer:
                         out[:, i] = start[i] + fractions[:, a] * (target[i] - start[i])
                 return out
 
+            links = [j for dig in active for j in FINGER_CHAINS[dig][:3]]
+            subset = np.concatenate([self.link_vertices[j] for j in links])  # only these vertices matter
+            bounds = np.cumsum([0] + [len(self.link_vertices[j]) for j in links])
+
             def link_distances(states: np.ndarray) -> dict[str, np.ndarray]:
                 """states (K,16) -> per active digit (K,3) closest distance of each link."""
                 poses = articulate_joints(self.axes, states[:, :15], spread, states[:, 15])
                 k = len(states)
                 verts, _ = self._forward(np.repeat(global_orient[None], k, 0), poses, np.repeat(transl[None], k, 0))
-                dist = self._clearance(field, verts, floor_z)
-                return {dig: np.stack([dist[:, self.link_vertices[j]].min(1) for j in FINGER_CHAINS[dig][:3]], 1)
-                        for dig in active}
+                dist = self._clearance(field, verts[:, subset], floor_z)
+                per_link = np.stack([dist[:, bounds[i]:bounds[i + 1]].min(1) for i in range(len(links))], 1)
+                return {dig: per_link[:, 3 * a:3 * a + 3] for a, dig in enumerate(active)}
 
             dists = link_distances(states_at(np.repeat(grid[:, None], len(active), 1)))
             lo = np.zeros(len(active))

@@ -103,7 +103,7 @@ class HandPoser:
 
 def _to_object_frame(points: np.ndarray, rot: np.ndarray, transl: np.ndarray) -> np.ndarray:
     """World points (T,V,3) -> object frame given object poses (T,3,3), (T,3)."""
-    return np.einsum("tji,tvj->tvi", rot, points - transl[:, None])
+    return (points - transl[:, None]) @ rot  # row vectors: (p - t) R = (R^T (p - t))^T
 
 
 def resting_pose(mesh: trimesh.Trimesh, yaw: float, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
