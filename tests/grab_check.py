@@ -1,7 +1,7 @@
 """Independent reading of a GRAB-format tree: GRAB's recipe (np.load + .item()), smplx.MANO
 with the subject's vtemp, GRAB's object formula (v @ R + t). Used by the tests, and runnable:
 
-    python -m tests.grab_check DATA_ROOT MODEL_DIR   # MODEL_DIR holds MANO_RIGHT.pkl, MANO_LEFT.pkl
+    python -m tests.grab_check DATA_ROOT MODEL_DIR [EVERY]   # MODEL_DIR: MANO_RIGHT.pkl, MANO_LEFT.pkl
 """
 
 from __future__ import annotations
@@ -54,8 +54,8 @@ def check_sequence(root: Path, npz: Path, model_dir: Path) -> dict:
             "other_hand_contact": bool(other), "object_transl": t}
 
 
-def summarize(root: Path, model_dir: Path) -> dict:
-    files = sorted(root.glob("grab/s*/*.npz"))
+def summarize(root: Path, model_dir: Path, every: int = 1) -> dict:
+    files = sorted(root.glob("grab/s*/*.npz"))[::every]
     grasp_closest, grasp_pen, before = [], [], []
     for f in files:
         r = check_sequence(root, f, model_dir)
@@ -71,4 +71,5 @@ def summarize(root: Path, model_dir: Path) -> dict:
 if __name__ == "__main__":
     import json
 
-    print(json.dumps(summarize(Path(sys.argv[1]), Path(sys.argv[2])), indent=2))
+    every = int(sys.argv[3]) if len(sys.argv) > 3 else 1
+    print(json.dumps(summarize(Path(sys.argv[1]), Path(sys.argv[2]), every), indent=2))
