@@ -51,6 +51,9 @@ def build_open_hand(params: OpenHandParams = OpenHandParams()) -> HandModelData:
     shapedirs = shape_displacements(vertices, group_weights(weights, digits), digits)
     rest21 = np.concatenate([joints16, vertices[tips]])
     poses = sample_grasp_poses(hand_axes(rest21), params.pose_samples, np.random.default_rng(params.seed))
+    # vectorized sin/cos may differ in the last bit between runs (SIMD head/tail paths);
+    # rounding the samples to float32 makes the PCA, and so the file's bytes, reproducible
+    poses = poses.astype(np.float32).astype(np.float64)
     mean, components, variance = pose_pca(poses)
     return HandModelData(
         v_template=vertices, faces=faces, shapedirs=shapedirs,
