@@ -25,7 +25,7 @@ def signed_distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
     legacy = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices), o3d.utility.Vector3iVector(mesh.faces))
     scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(legacy))
     flat = points.reshape(-1, 3).astype(np.float32)
-    return scene.compute_signed_distance(o3d.core.Tensor(flat)).numpy().reshape(points.shape[:-1])
+    return scene.compute_signed_distance(o3d.core.Tensor(flat), nsamples=3).numpy().reshape(points.shape[:-1])
 
 
 def check_sequence(root: Path, npz: Path, model_dir: Path) -> dict:

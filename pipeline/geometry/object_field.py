@@ -67,7 +67,7 @@ class ObjectField:
         pts = np.ascontiguousarray(self._frame(points).reshape(-1, 3), dtype=np.float32)
         query = o3d.core.Tensor(pts)
         if self.watertight:
-            d = self._scene.compute_signed_distance(query).numpy()
+            d = self._scene.compute_signed_distance(query, nsamples=3).numpy()  # majority of 3 rays: robust sign
         else:
             closest = self._scene.compute_closest_points(query)
             delta = pts - closest["points"].numpy()
