@@ -145,3 +145,21 @@ def test_bad_shapes_are_rejected(open_hand):
         model(torch.zeros(2, 3), torch.zeros(2, 12))
     with pytest.raises(ValueError, match="side"):
         HandModel(open_hand, side="both")
+
+
+def test_apply_rigid_moves_the_posed_hand_rigidly(open_hand):
+    from scipy.spatial.transform import Rotation
+
+    from pipeline.hand.rigid import apply_rigid
+
+    model = HandModel(open_hand, dtype=torch.float64)
+    x = _random_inputs(3, 45, torch.float64, seed=11)
+    out = model(**x)
+    rot = Rotation.random(3, random_state=0).as_matrix()
+    t = np.random.default_rng(0).normal(size=(3, 3))
+    root = model(torch.zeros(3, 3, dtype=torch.float64), torch.zeros(3, 45, dtype=torch.float64),
+                 betas=x["betas"]).joints[:, 0].numpy()
+    orient, transl = apply_rigid(x["global_orient"].numpy(), x["transl"].numpy(), root, rot, t)
+    moved = model(torch.as_tensor(orient), x["hand_pose"], betas=x["betas"], transl=torch.as_tensor(transl))
+    expected = np.einsum("bij,bvj->bvi", rot, out.vertices.numpy()) + t[:, None]
+    np.testing.assert_allclose(moved.vertices.numpy(), expected, atol=1e-12)

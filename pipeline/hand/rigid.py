@@ -13,11 +13,6 @@ import numpy as np
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
 
-def wrist_joint(j_regressor: np.ndarray, template: np.ndarray) -> np.ndarray:
-    """(3,) rest wrist joint of a shaped template (V,3), with the model's (16,V) regressor."""
-    return j_regressor[0] @ template
-
-
 def apply_rigid(global_orient: np.ndarray, transl: np.ndarray, root: np.ndarray,
                 rotation: np.ndarray, translation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hand parameters after the rigid motion ``y -> rotation @ y + translation``.
@@ -31,9 +26,3 @@ def apply_rigid(global_orient: np.ndarray, transl: np.ndarray, root: np.ndarray,
     new_transl = np.einsum("...ij,...j->...i", rotation, root + transl) + translation - root
     return new_orient, new_transl
 
-
-def hand_to_frame(global_orient: np.ndarray, transl: np.ndarray, root: np.ndarray,
-                  rotation: np.ndarray, translation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The inverse: express a world hand in the frame whose pose is (rotation, translation)."""
-    inv = np.swapaxes(rotation, -1, -2)
-    return apply_rigid(global_orient, transl, root, inv, -np.einsum("...ij,...j->...i", inv, translation))
