@@ -33,6 +33,7 @@ stages:
       - data/objects
       - ${hand.model_path}
       - pipeline/data/grab.py
+      - pipeline/data/objects.py
       - pipeline/data/records.py
       - pipeline/data/synth/grasps.py
       - pipeline/data/synth/sequences.py
@@ -56,6 +57,7 @@ stages:
       - data/objects
       - ${hand.model_path}
       - pipeline/data/obman.py
+      - pipeline/data/objects.py
       - pipeline/data/synth/grasps.py
       - pipeline/data/synth/static.py
       - pipeline/data/synth/mocap.py

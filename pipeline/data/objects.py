@@ -193,3 +193,33 @@ def read_object_mesh(library_dir: str | Path, name: str) -> trimesh.Trimesh:
     if row.empty:
         raise KeyError(f"{library_dir}: no object named {name!r}")
     return trimesh.load(Path(library_dir) / row.iloc[0]["mesh"], process=False, force="mesh")
+
+
+@dataclass
+class LibraryObject:
+    """One library object as the synthesizers use it: mesh (object frame, vertex order as
+    written), its file, split, watertight flag, and the dense surface sample (N,3) + normals."""
+
+    name: str
+    split: str
+    watertight: bool
+    mesh_path: Path
+    mesh: trimesh.Trimesh
+    points: np.ndarray
+    normals: np.ndarray
+
+
+def read_library_object(library_dir: str | Path, name: str) -> LibraryObject:
+    """Load one object of a library written by :func:`write_library`."""
+    library_dir = Path(library_dir)
+    index = read_index(library_dir)
+    rows = index[index["name"] == name]
+    if rows.empty:
+        raise KeyError(f"{library_dir}: no object named {name!r}")
+    row = rows.iloc[0]
+    mesh_path = library_dir / row["mesh"]
+    samples = pd.read_parquet(library_dir / "samples.parquet", filters=[("object", "==", name)])
+    return LibraryObject(name, str(row["split"]), bool(row["watertight"]), mesh_path,
+                         trimesh.load(mesh_path, process=False, force="mesh"),
+                         samples[["x", "y", "z"]].to_numpy(np.float64),
+                         samples[["nx", "ny", "nz"]].to_numpy(np.float64))

@@ -20,7 +20,7 @@ import trimesh
 
 from pipeline.atomic import atomic_path
 from pipeline.data.grab import grab_hand_entry, grab_object_entry, write_npz_deterministic
-from pipeline.data.objects import read_index
+from pipeline.data.objects import read_index, read_library_object
 from pipeline.data.splits import object_split
 from pipeline.data.synth.grasps import GraspSettings, GraspSynthesizer
 from pipeline.data.synth.sequences import INTENTS, TABLE_TOP, HandPoser, SequenceSettings, generate_sequence
@@ -105,14 +105,9 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
     """Synthesize and write every sequence of one object (in a worker process)."""
     torch.set_num_threads(1)
     name, specs = job
-    index = read_index(ctx.library)
-    row = index[index["name"] == name].iloc[0]
-    mesh = trimesh.load(ctx.library / row["mesh"], process=False, force="mesh")
-    watertight = bool(row["watertight"])
-    samples = pd.read_parquet(ctx.library / "samples.parquet", filters=[("object", "==", name)])
-    points = samples[["x", "y", "z"]].to_numpy(np.float64)
-    normals = samples[["nx", "ny", "nz"]].to_numpy(np.float64)
-    fld = ObjectField(mesh, watertight, grid_pitch=ctx.params.grid_pitch)
+    obj = read_library_object(ctx.library, name)
+    mesh, points, normals = obj.mesh, obj.points, obj.normals
+    fld = ObjectField(mesh, obj.watertight, grid_pitch=ctx.params.grid_pitch)
     mirrored = fld.mirrored()
     right_model = HandModel(ctx.model_data, dtype=torch.float32)
     left_model = HandModel(ctx.model_data, side="left", dtype=torch.float32)
@@ -133,7 +128,7 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
         info = {"object": name, "split": object_split(name), "side": spec.side, "written": seq is not None,
                 "seconds": time.perf_counter() - start, "path": spec.relative_path(ctx.subjects)}
         if seq is not None:
-            _write_sequence(ctx, spec, subject, seq, row["mesh"])
+            _write_sequence(ctx, spec, subject, seq)
             gf = seq["grasp_frame"]
             closing = seq["min_distance"][: max(1, gf - int(0.45 * gf))]
             info.update(frames=len(seq["min_distance"]), grasp_type=seq["grasp_type"],
@@ -144,7 +139,7 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
     return results
 
 
-def _write_sequence(ctx: _WorkerContext, spec: SequenceSpec, subject: Subject, seq: dict, mesh_rel: str) -> None:
+def _write_sequence(ctx: _WorkerContext, spec: SequenceSpec, subject: Subject, seq: dict) -> None:
     model = ctx.model_data
     t = len(seq["object_translation"])
     acting, idle = seq["hand"], seq["idle"]

@@ -8,11 +8,10 @@ import numpy as np
 import torch
 import trimesh
 
-from pipeline.data.grab import iter_grab
+from pipeline.data.grab import LEFT_HAND_IDS, RIGHT_HAND_IDS, iter_grab
 from pipeline.data.obman import read_obman_meta
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
-from pipeline.hand.render import render_meshes
 
 _OBJECT = np.array([0.45, 0.6, 0.85])
 _SKIN = np.array([0.90, 0.72, 0.60])
@@ -32,7 +31,7 @@ def sequence_panels(grab_root: Path, model_path: Path, sequences: int, frames: i
     for rec in iter_grab(grab_root):
         if rec.name in seen or rec.contact is None:
             continue
-        own = np.isin(rec.contact, (22,) + tuple(range(41, 56)) if rec.side == "right" else (21,) + tuple(range(26, 41)))
+        own = np.isin(rec.contact, RIGHT_HAND_IDS if rec.side == "right" else LEFT_HAND_IDS)
         if not own.any():
             continue
         seen.add(rec.name)

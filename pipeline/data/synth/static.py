@@ -14,10 +14,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
-import trimesh
 
 from pipeline.data.obman import write_obman_meta
-from pipeline.data.objects import read_index
+from pipeline.data.objects import read_index, read_library_object
 from pipeline.data.records import StaticGrasp
 from pipeline.data.synth.grasps import GraspSynthesizer
 from pipeline.data.synth.mocap import make_subjects
@@ -44,14 +43,9 @@ def _object_grasps(ctx: dict, job: tuple[int, str]) -> list[dict]:
     start_index, name = job
     params: StaticGraspParams = ctx["params"]
     library: Path = ctx["library"]
-    index = read_index(library)
-    row = index[index["name"] == name].iloc[0]
-    mesh_path = library / row["mesh"]
-    mesh = trimesh.load(mesh_path, process=False, force="mesh")
-    samples = pd.read_parquet(library / "samples.parquet", filters=[("object", "==", name)])
-    points = samples[["x", "y", "z"]].to_numpy(np.float64)
-    normals = samples[["nx", "ny", "nz"]].to_numpy(np.float64)
-    fld = ObjectField(mesh, bool(row["watertight"]), grid_pitch=params.grid_pitch)
+    obj = read_library_object(library, name)
+    mesh_path, points, normals = obj.mesh_path, obj.points, obj.normals
+    fld = ObjectField(obj.mesh, obj.watertight, grid_pitch=params.grid_pitch)
     model_data = ctx["model_data"]
     right = HandModel(model_data, dtype=torch.float32)
     left = HandModel(model_data, side="left", dtype=torch.float32)
@@ -80,8 +74,8 @@ def _object_grasps(ctx: dict, job: tuple[int, str]) -> list[dict]:
                         betas=torch.as_tensor(subject.betas, dtype=dtype)[None], transl=torch.as_tensor(transl, dtype=dtype)[None])
         grasp = StaticGrasp(name, mesh_path, side, orient, pose, subject.betas, transl,
                             out.vertices[0].double().numpy(), out.joints[0].double().numpy(), g["grasp_type"], i)
-        meta = ctx["out_root"] / row["split"] / "meta" / f"{i:08d}.pkl"
-        write_obman_meta(meta, grasp, 1.0, rng, row["split"], hand_components=model.hands_components.numpy())
+        meta = ctx["out_root"] / obj.split / "meta" / f"{i:08d}.pkl"
+        write_obman_meta(meta, grasp, 1.0, rng, obj.split, hand_components=model.hands_components.numpy())
         d = fld.signed_distance(grasp.vertices)  # a left grasp lies on the real object too
         rows.append({"object": name, "index": i, "written": True, "side": side, "grasp_type": g["grasp_type"],
                      "min_distance_mm": float(d.min() * 1e3)})
