@@ -72,3 +72,45 @@ stages:
     metrics:
       - metrics/static_grasps.json:
           cache: false
+  frames:
+    cmd: python -m stages.frames
+    deps:
+      - stages/frames.py
+      - data/raw_mocap
+      - ${hand.model_path}
+      - pipeline/data/frames.py
+      - pipeline/data/frames_build.py
+      - pipeline/data/feature_cache.py
+      - pipeline/data/grab.py
+      - pipeline/data/records.py
+      - pipeline/geometry/sensors.py
+      - pipeline/geometry/rotations.py
+      - pipeline/hand
+      - pipeline/parallel.py
+    params:
+      - data
+      - hand.model_path
+      - frames
+    outs:
+      - data/frames
+    metrics:
+      - metrics/frames.json:
+          cache: false
+  cube:
+    cmd: python -m stages.cube
+    deps:
+      - stages/cube.py
+      - data/frames
+      - ${hand.model_path}
+      - pipeline/data/sensor_cache.py
+      - pipeline/data/feature_cache.py
+      - pipeline/geometry/sensors.py
+      - pipeline/parallel.py
+    params:
+      - hand.model_path
+      - sensor.cube
+    outs:
+      - data/cube
+    metrics:
+      - metrics/cube.json:
+          cache: false

@@ -44,3 +44,25 @@ static_grasps:
   left_fraction: 0.33
   workers: 2
   grid_pitch: 0.003
+
+frames:
+  fps: 30                  # resampled frame rate (GRAB's 120 -> every 4th frame)
+  max_wrist_distance: 0.5  # m: frames whose wrist is farther from the object are dropped
+  min_frames: 30           # shortest interaction segment kept
+  require_contact: true    # a segment must contain a frame where this hand touches the object
+  sides: [right, left]     # hands read from each file (left hands are mirrored to right)
+  workers: 2
+  obman_roots: []          # GRAB-layout roots of sequences synthesized from static grasps
+
+sensor:
+  cube:
+    side: 0.18             # m (the paper); the published code: 0.24 with center [-0.12, -0.12, 0]
+    center: null           # m, wrist frame; null: the centre of the rest-pose hand's bounding box
+    n_points: 2000         # object surface samples per frame inside the cube
+    max_wrist_distance: 0.2  # m: a wrist farther from the object gives an empty (masked) crop
+    sample_points: 8192    # dense surface sample per object the sensors index (KD-tree)
+    seed: 0
+    workers: 2
+  sphere:
+    radius: 0.025          # m; 0 disables the joint-local features
+    k: 300                 # points kept per joint (a random subset of those within the radius)

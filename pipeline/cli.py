@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
+from pipeline.atomic import atomic_write_text
+from pipeline.data.feature_cache import CacheError
 from pipeline.data.records import DataFormatError
 from pipeline.hand.model_file import HandModelFileError
 from pipeline.safe_pickle import UnsafePickleError
@@ -85,6 +88,30 @@ def cmd_data_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_sensors(args: argparse.Namespace) -> int:
+    from pipeline.bench.sensors import epoch_read_memory, run_sensor_bench
+
+    figures = run_sensor_bench(args.frames_dir, args.cube_dir, args.model, frames=args.frames,
+                               reference_frames=args.reference_frames)
+    print(f"cube + sphere extraction on {figures['frames']} frames "
+          f"(reference on {figures['reference_frames']} of them, one process each):")
+    print(f"  ours (KD-tree, indices)       {figures['ours_frames_per_s']:10.1f} frames/s")
+    print(f"  ours + rebuilt coordinates    {figures['ours_with_rebuild_frames_per_s']:10.1f} frames/s")
+    print(f"  published way (slice/sample)  {figures['reference_frames_per_s']:10.1f} frames/s")
+    print(f"  speed-up                      {figures['speedup']:10.1f} x  ({figures['speedup_with_rebuild']} x with rebuild)")
+    print(f"cache bytes per frame: cube {figures['cube_bytes_per_frame']:.0f} + sphere "
+          f"{figures['sphere_bytes_per_frame']:.0f} = {figures['cache_bytes_per_frame']:.0f} "
+          f"(published float32 arrays: {figures['reference_bytes_per_frame']}; {figures['bytes_ratio']} x smaller)")
+    if not args.skip_epoch:
+        mem = epoch_read_memory(args.frames_dir, args.cube_dir)
+        print(f"training-epoch read: {mem['windows']} windows in {mem['seconds']} s ({mem['windows_per_s']}/s), "
+              f"peak traced memory {mem['peak_traced_mb']} MB + Arrow pool {mem['arrow_pool_peak_mb']} MB "
+              f"(the same data as float32 arrays: {mem['dataset_as_float32_mb']} MB)")
+    if args.json:
+        atomic_write_text(args.json, json.dumps(figures, indent=2) + "\n")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gears", description="GEARS hand-object interaction synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -116,6 +143,17 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--hand", default="data/hand/open_hand_right.pkl")
     show.add_argument("--count", type=int, default=5, help="panels per row")
     show.set_defaults(func=cmd_data_show)
+    bench = sub.add_parser("bench", help="benchmarks that print figures").add_subparsers(dest="bench_command",
+                                                                                        required=True)
+    sensors = bench.add_parser("sensors", help="cube + sphere extraction vs the published way; cache size")
+    sensors.add_argument("--frames-dir", default="data/frames")
+    sensors.add_argument("--cube-dir", default="data/cube")
+    sensors.add_argument("--model", default="data/hand/open_hand_right.pkl", help="MANO-format hand model")
+    sensors.add_argument("--frames", type=int, default=1000, help="frames our sensors process")
+    sensors.add_argument("--reference-frames", type=int, default=100, help="of those, frames the reference processes")
+    sensors.add_argument("--skip-epoch", action="store_true", help="skip the training-epoch read")
+    sensors.add_argument("--json", help="also write the figures here")
+    sensors.set_defaults(func=cmd_bench_sensors)
     return parser
 
 
@@ -123,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (HandModelFileError, UnsafePickleError, FileNotFoundError, DataFormatError) as exc:
+    except (HandModelFileError, UnsafePickleError, FileNotFoundError, DataFormatError, CacheError) as exc:
         print(f"gears: error: {exc}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,144 @@
+"""Training windows over the Parquet caches, read lazily.
+
+A window is ``window`` consecutive frames (default 30) of one segment; windows start every
+``stride`` frames (default 15), plus one ending at the segment's last frame. Only the
+index (segment, row group, start) is held in memory; an item reads its segment's row group
+from the frames and cube files (and the sphere file when given), keeps the last few in a
+small per-instance cache, and rebuilds coordinates from the stored indices
+(:func:`pipeline.geometry.sensors.points_in_frame`). Peak memory is set by the object samples
+and the cache size, not by the dataset's size.
+
+An item (T = window, N = cube points, K = sphere points), float32 unless noted:
+``traj`` (T,252); ``joints`` (T,21,3) ground truth in the wrist frame; ``cube`` (T,N,6)
+points + normals in the wrist frame, zero where ``cube_valid`` (T,) bool is False; with a
+sphere cache also ``init_joints`` (T,21,3) (the joints the sensor sat at), ``sphere``
+(T,21,K,6) points + normals in each joint's template frame and ``sphere_mask`` (T,21,K) bool.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import torch
+from torch.utils.data import Dataset
+
+from pipeline.data.feature_cache import (CacheError, check_schema, column_array, read_object_samples, read_row_group,
+                                         read_sequences)
+from pipeline.data.sensor_cache import unpack_sphere
+from pipeline.geometry.sensors import MIRROR, points_in_frame
+
+FRAME_COLS = ["traj", "joints_local", "wrist_pos", "wrist_rot", "object_rot", "object_transl"]
+
+
+def window_starts(frames: int, window: int, stride: int) -> list[int]:
+    """Starts of the windows of a segment of ``frames`` frames (none if it is shorter)."""
+    if frames < window:
+        return []
+    starts = list(range(0, frames - window + 1, stride))
+    if starts[-1] != frames - window:
+        starts.append(frames - window)
+    return starts
+
+
+class WindowDataset(Dataset):
+    """Windows of the segments in ``splits``.
+
+    frames_dir, cube_dir: the frames and cube caches; sphere_dir: a sphere cache (optional;
+    ``sphere_k`` its K); include_synthetic: keep the synthesized ObMan segments (origin
+    ``obman``); cube_points: use only the first n of the stored cube samples (they are in
+    random order, so this is a random subset); cache_size: row groups kept per instance.
+    """
+
+    def __init__(self, frames_dir: str | Path, cube_dir: str | Path, splits: tuple[str, ...] = ("train",),
+                 window: int = 30, stride: int = 15, include_synthetic: bool = True,
+                 cube_points: int | None = None, sphere_dir: str | Path | None = None, sphere_k: int | None = None,
+                 cache_size: int = 8) -> None:
+        self.frames_dir, self.cube_dir = Path(frames_dir), Path(cube_dir)
+        self.sphere_dir = None if sphere_dir is None else Path(sphere_dir)
+        self.window, self.cube_points, self.cache_size = window, cube_points, cache_size
+        seqs = read_sequences(self.frames_dir)
+        keep = seqs["split"].isin(list(splits))
+        if not include_synthetic and "origin" in seqs:
+            keep &= seqs["origin"] != "obman"
+        self.sequences = seqs[keep].reset_index(drop=True)
+        for f in self.sequences["file"].unique():
+            check_schema(self.frames_dir / f, "frames")
+            cube_params = check_schema(self.cube_dir / f, "cube")
+            if self.sphere_dir is not None:
+                sphere_params = check_schema(self.sphere_dir / f, "sphere")
+        self.n_cube = None if not len(self.sequences) else int(cube_params["n_points"])
+        self.sphere_k = None
+        if self.sphere_dir is not None and len(self.sequences):
+            self.sphere_k = int(sphere_k or sphere_params["k"])
+        samples = read_object_samples(self.cube_dir / "objects.parquet")
+        self._samples = {k: (p.astype(np.float32), n.astype(np.float32)) for k, (p, n) in samples.items()}
+        self.windows = np.array([(i, s) for i, n in enumerate(self.sequences["frames"])
+                                 for s in window_starts(int(n), window, stride)], dtype=np.int64).reshape(-1, 2)
+        self._cache: OrderedDict = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self.windows)
+
+    def _segment(self, i: int) -> dict:
+        if i in self._cache:
+            self._cache.move_to_end(i)
+            return self._cache[i]
+        seq = self.sequences.iloc[i]
+        file, rg = seq["file"], int(seq["row_group"])
+        frames = read_row_group(self.frames_dir / file, rg, FRAME_COLS + ["sequence"])
+        cube = read_row_group(self.cube_dir / file, rg, ["sequence", "cube_idx", "cube_valid"])
+        tables = [frames, cube]
+        if self.sphere_dir is not None:
+            tables.append(read_row_group(self.sphere_dir / file, rg))
+        for t in tables[1:]:
+            if len(t) != len(frames) or t.column("sequence")[0].as_py() != seq["sequence"]:
+                raise CacheError(f"{file}: row group {rg} of the sensor cache does not match the frames "
+                                 f"(rerun the stages after frames)")
+        n = len(frames)
+        data = {name: column_array(frames, name) for name in FRAME_COLS}
+        data["cube_idx"] = column_array(cube, "cube_idx", np.int64)
+        data["cube_valid"] = cube.column("cube_valid").to_numpy(zero_copy_only=False)
+        if self.sphere_dir is not None:
+            data["sphere_idx"], data["sphere_count"] = unpack_sphere(tables[2], self.sphere_k)
+            data["sensor_joints"] = column_array(tables[2], "sensor_joints").reshape(n, 21, 3)
+            data["sensor_rot"] = column_array(tables[2], "sensor_rot").reshape(n, 21, 3, 3)
+        data["object"], data["mirrored"] = str(seq["object"]), bool(seq["mirrored"])
+        self._cache[i] = data
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+        return data
+
+    def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
+        i, start = (int(v) for v in self.windows[item])
+        d = self._segment(i)
+        sl = slice(start, start + self.window)
+        t = self.window
+        pts, nrm = self._samples[d["object"]]
+        if d["mirrored"]:
+            pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
+        wrist_rot = d["wrist_rot"][sl].reshape(t, 3, 3)
+        wrist_pos = d["wrist_pos"][sl]
+        obj_rot = d["object_rot"][sl].reshape(t, 3, 3)
+        obj_t = d["object_transl"][sl]
+        idx = d["cube_idx"][sl][:, : self.cube_points] if self.cube_points else d["cube_idx"][sl]
+        valid = d["cube_valid"][sl]
+        idx = np.where(valid[:, None], idx, -1)
+        out = {"traj": torch.from_numpy(d["traj"][sl].copy()),
+               "joints": torch.from_numpy(d["joints_local"][sl].reshape(t, 21, 3).copy()),
+               "cube": torch.from_numpy(points_in_frame(pts, nrm, idx, obj_rot, obj_t, wrist_rot, wrist_pos)
+                                        .astype(np.float32)),
+               "cube_valid": torch.from_numpy(valid.copy())}
+        if self.sphere_dir is not None:
+            sj = d["sensor_joints"][sl]
+            sr = d["sensor_rot"][sl]
+            frame_rot = wrist_rot[:, None] @ sr                                        # (T,21,3,3) world
+            frame_pos = wrist_pos[:, None] + np.einsum("tij,tkj->tki", wrist_rot, sj)
+            sidx = d["sphere_idx"][sl]
+            out["init_joints"] = torch.from_numpy(sj.copy())
+            out["sphere"] = torch.from_numpy(points_in_frame(pts, nrm, sidx, obj_rot, obj_t, frame_rot, frame_pos)
+                                             .astype(np.float32))
+            out["sphere_mask"] = torch.from_numpy(sidx >= 0)
+        return out

@@ -1,0 +1,99 @@
+"""Building the frames cache from dataset roots: list records, canonicalize in parallel, write.
+
+A root is a GRAB-layout tree (``grab/s*/*.npz`` + ``tools/``): the user's GRAB, the
+synthetic MoCap, or the synthesized ObMan sequences. Each file is read once per requested
+hand through :func:`pipeline.data.grab.read_grab_sequence`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import logging
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import trimesh
+
+from pipeline.atomic import atomic_path
+from pipeline.data.feature_cache import write_frames
+from pipeline.data.frames import FrameParams, SurfaceQuery, canonical_segments
+from pipeline.data.grab import read_grab_sequence
+from pipeline.data.records import DataFormatError
+from pipeline.hand.model_file import read_hand_model
+from pipeline.parallel import map_jobs
+from pipeline.safe_pickle import UnsafePickleError
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class _Context:
+    hand_model_path: str
+    params: FrameParams
+    skip_bad: bool
+
+
+def list_sequence_files(roots: dict[str, str]) -> list[tuple[Path, str]]:
+    """(file, origin) of every ``grab/s*/*.npz`` under each root (root -> origin)."""
+    files = []
+    for root, origin in roots.items():
+        found = sorted(Path(root).glob("grab/s*/*.npz"))
+        if not found:
+            raise FileNotFoundError(f"{root}: no sequences under grab/s*/*.npz")
+        files += [(f, origin) for f in found]
+    return files
+
+
+def _segments_of_file(ctx: _Context, job: tuple[Path, str]) -> list:
+    path, origin = job
+    model_data = read_hand_model(ctx.hand_model_path)
+    out, surface = [], None
+    for side in ctx.params.sides:
+        try:
+            record = read_grab_sequence(path, side)
+            if surface is None:
+                surface = SurfaceQuery(trimesh.load(record.object_mesh, process=False, force="mesh"))
+            out += [(dataclasses.replace(seg, origin=origin), str(record.object_mesh))
+                    for seg in canonical_segments(record, model_data, surface, ctx.params)]
+        except (DataFormatError, UnsafePickleError) as exc:
+            if not ctx.skip_bad:
+                raise
+            log.warning("skipping %s", exc)
+    return [out]
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: str | Path,
+                 params: FrameParams, workers: int, skip_bad: bool = False):
+    """Canonicalize every sequence under ``roots`` (root -> origin: "mocap" | "obman") into ``out_dir`` (see
+    :mod:`pipeline.data.feature_cache`); returns the sequences table."""
+    files = list_sequence_files(roots)
+    ctx = _Context(str(hand_model_path), params, skip_bad)
+    results = map_jobs(functools.partial(_segments_of_file, ctx), files, workers, "frames", "file",
+                       [1] * len(files))
+    segments, meshes = [], {}
+    for per_file in results:
+        for seg, mesh in per_file:
+            segments.append(seg)
+            digest = _file_digest(Path(mesh))
+            known = meshes.setdefault(seg.object_name, (mesh, digest))
+            if known[1] != digest:
+                raise DataFormatError(f"{mesh}: object {seg.object_name!r} has a different mesh than {known[0]}")
+    if not segments:
+        raise DataFormatError(f"{', '.join(map(str, roots))}: no interaction segments found")
+    out_dir = Path(out_dir)
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    for name, (mesh, _) in sorted(meshes.items()):
+        with atomic_path(out_dir / "objects" / f"{name}.ply") as tmp:
+            shutil.copyfile(mesh, tmp)
+    table = write_frames(out_dir, segments, {"fps": params.fps, "min_frames": params.min_frames,
+                                             "max_wrist_distance": params.max_wrist_distance})
+    log.info("frames: %d segments, %d frames from %d files", len(table), int(table["frames"].sum()), len(files))
+    return table

@@ -1,0 +1,168 @@
+"""Computing the sensor caches over the frames cache (see :mod:`pipeline.data.feature_cache`).
+
+``build_cube`` samples each object once (``sample_points`` area-uniform points + normals,
+seeded by its name), indexes it with an open3d KD-tree, and runs the cube sensor over every
+segment in parallel, one partition file per job. ``sphere_table`` runs the sphere sensor for
+one partition at given joints (the ground-truth joints here and in the benchmark; the
+initialized joints in the model's ``sphere`` stage). Each segment draws from its own
+generator (``sequence_seed(seed, name)``): the output is the same for any worker count.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import zlib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import torch
+import trimesh
+
+from pipeline.data.feature_cache import (check_schema, column_array, fixed_list, index_dtype, read_object_samples,
+                                         read_row_group, read_sequences, write_object_samples, write_row_groups)
+from pipeline.data.frames import sequence_seed
+from pipeline.data.objects import surface_sample
+from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor, to_object_frame
+from pipeline.hand.ik import analytic_ik
+from pipeline.parallel import map_jobs
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class CubeParams:
+    side: float = 0.18
+    center: tuple[float, float, float] | None = None   # None: the rest hand's bounding-box centre
+    n_points: int = 2000
+    max_wrist_distance: float = 0.2
+    sample_points: int = 8192
+    seed: int = 0
+    workers: int = 2
+
+
+def rest_hand_center(v_template: np.ndarray, wrist: np.ndarray) -> tuple[float, float, float]:
+    """Centre of the rest-pose hand's bounding box relative to the wrist joint (m): the
+    cube's default centre in the wrist frame (at rest the wrist frame is the model frame)."""
+    lo, hi = v_template.min(0), v_template.max(0)
+    return tuple(float(x) for x in (lo + hi) / 2 - wrist)
+
+
+def cache_params(params: CubeParams) -> dict:
+    """The params recorded in the cube files: those that change their content (not workers)."""
+    return {k: v for k, v in asdict(params).items() if k != "workers"}
+
+
+def sample_object(mesh: trimesh.Trimesh, name: str, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The object's dense sample: (count,3) points and unit normals, float32 values, seeded by name."""
+    if len(mesh.faces) == 0 or mesh.area <= 0:
+        raise ValueError(f"object {name!r}: mesh has no surface to sample")
+    return surface_sample(mesh, count, zlib.crc32(f"{name}:{seed}".encode()))
+
+
+def object_samples(frames_dir: Path, names: list[str], count: int, seed: int) -> dict:
+    out = {}
+    for name in sorted(set(names)):
+        path = frames_dir / "objects" / f"{name}.ply"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: object mesh not found (rerun the frames stage)")
+        p, n = sample_object(trimesh.load(path, process=False, force="mesh"), name, count, seed)
+        out[name] = (p.astype(np.float64), n.astype(np.float64))
+    return out
+
+
+@dataclass(frozen=True)
+class _CubeJob:
+    frames_file: str
+    cube_file: str
+    object_name: str
+
+
+def _cube_partition(frames_dir: str, out_dir: str, params: CubeParams, samples_file: str, job: _CubeJob) -> list:
+    seqs = read_sequences(frames_dir)
+    seqs = seqs[seqs["file"] == job.frames_file].sort_values("row_group")
+    pts, nrm = read_object_samples(samples_file)[job.object_name]
+    views = {False: ObjectPoints(pts, nrm)}
+    spec = CubeSpec(params.side, tuple(params.center), params.n_points, params.max_wrist_distance)
+    dtype = index_dtype(len(pts))
+    tables, stats = [], []
+    cols = ["sequence", "frame", "wrist_pos", "wrist_rot", "object_rot", "object_transl"]
+    for _, seq in seqs.iterrows():
+        mirrored = bool(seq["mirrored"])
+        if mirrored not in views:
+            views[mirrored] = views[False].mirrored()
+        t = read_row_group(Path(frames_dir) / job.frames_file, int(seq["row_group"]), cols)
+        n = len(t)
+        idx, valid, inside = cube_sensor(
+            views[mirrored], column_array(t, "wrist_pos", np.float64), column_array(t, "wrist_rot", np.float64).reshape(n, 3, 3),
+            column_array(t, "object_rot", np.float64).reshape(n, 3, 3), column_array(t, "object_transl", np.float64),
+            spec, sequence_seed(params.seed, str(seq["sequence"])))
+        tables.append(pa.table({"sequence": t.column("sequence"), "frame": t.column("frame"),
+                                "cube_idx": fixed_list(idx, dtype), "cube_valid": pa.array(valid),
+                                "cube_inside": pa.array(inside.astype(np.int32))}))
+        stats.append({"sequence": seq["sequence"], "frames": n, "valid": int(valid.sum()),
+                      "inside_median": float(np.median(inside))})
+    write_row_groups(Path(out_dir) / job.cube_file, tables, "cube", cache_params(params))
+    return stats
+
+
+def build_cube(frames_dir: str | Path, out_dir: str | Path, params: CubeParams) -> pd.DataFrame:
+    """Cube-sensor indices for every frame of the frames cache; returns per-segment stats."""
+    frames_dir, out_dir = Path(frames_dir), Path(out_dir)
+    seqs = read_sequences(frames_dir)
+    for f in seqs["file"].unique():
+        check_schema(frames_dir / f, "frames")
+    samples = object_samples(frames_dir, seqs["object"].tolist(), params.sample_points, params.seed)
+    samples_file = out_dir / "objects.parquet"
+    write_object_samples(samples_file, {k: (p.astype(np.float32), n.astype(np.float32)) for k, (p, n) in samples.items()},
+                         {"sample_points": params.sample_points, "seed": params.seed})
+    parts = seqs.groupby("file", sort=True).agg(object=("object", "first"), frames=("frames", "sum")).reset_index()
+    jobs = [_CubeJob(r.file, r.file, r.object) for r in parts.itertuples()]
+    work = functools.partial(_cube_partition, str(frames_dir), str(out_dir), params, str(samples_file))
+    rows = map_jobs(work, jobs, params.workers, "cube", "segment",
+                    [int((seqs["file"] == j.frames_file).sum()) for j in jobs])
+    return pd.DataFrame(rows).sort_values("sequence", ignore_index=True)
+
+
+def joint_frames(joints_local: np.ndarray, template_joints: np.ndarray) -> np.ndarray:
+    """Template-frame rotations (T,21,3,3) of joints (T,21,3) in the wrist frame, from the
+    paper's analytic IK against the flat, zero-shape hand's joints (21,3), wrist at 0."""
+    res = analytic_ik(torch.as_tensor(joints_local, dtype=torch.float64),
+                      torch.as_tensor(template_joints, dtype=torch.float64))
+    return res.global_rotations.numpy()
+
+
+def sphere_indices(obj: ObjectPoints, joints_local: np.ndarray, wrist_pos: np.ndarray, wrist_rot: np.ndarray,
+                   object_rot: np.ndarray, object_transl: np.ndarray, radius: float, k: int,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Sphere sensor at joints given in the wrist frame (T,21,3): indices (T,21,k), counts (T,21)."""
+    world = np.einsum("tij,tkj->tki", wrist_rot, joints_local) + wrist_pos[:, None]
+    return sphere_sensor(obj, to_object_frame(world, object_rot, object_transl), radius, k, rng)
+
+
+def sphere_table(sequence: pa.Array, frame: pa.Array, indices: np.ndarray, counts: np.ndarray,
+                 joints_local: np.ndarray, rotations: np.ndarray, n_samples: int) -> pa.Table:
+    """Compact rows of one segment: only the valid indices are stored (variable length)."""
+    t, j, _ = indices.shape
+    valid = np.arange(indices.shape[2])[None, None, :] < counts[..., None]
+    flat = indices[valid].astype(index_dtype(n_samples))                     # frame-major order
+    offsets = np.concatenate([[0], np.cumsum(counts.sum(1))]).astype(np.int32)
+    return pa.table({"sequence": sequence, "frame": frame,
+                     "sphere_idx": pa.ListArray.from_arrays(pa.array(offsets), pa.array(flat)),
+                     "sphere_count": fixed_list(counts, np.uint16),
+                     "sensor_joints": fixed_list(joints_local.reshape(t, -1)),
+                     "sensor_rot": fixed_list(rotations.reshape(t, -1))})
+
+
+def unpack_sphere(table: pa.Table, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """sphere_idx / sphere_count columns back to indices (T,21,k) int64 (−1 = padding) and counts."""
+    counts = column_array(table, "sphere_count", np.int64)
+    t, j = counts.shape
+    flat = table.column("sphere_idx").combine_chunks().values.to_numpy().astype(np.int64)
+    out = np.full((t, j, k), -1, dtype=np.int64)
+    slot = np.arange(k)[None, None, :] < counts[..., None]
+    out[slot] = flat
+    return out, counts

@@ -1,0 +1,58 @@
+"""DVC stage `cube`: the wrist-attached cube sensor over every frame -> data/cube/.
+
+Stores indices into each object's dense surface sample (data/cube/objects.parquet), one row
+per frame of data/frames, and metrics/cube.json (frames, valid fraction, bytes per frame).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from pipeline.atomic import atomic_write_text
+from pipeline.data.sensor_cache import CubeParams, build_cube, rest_hand_center
+from pipeline.hand.layer import load_hand_model
+from pipeline.params import dataclass_params, load_params, section
+
+FRAMES_DIR = Path("data/frames")
+OUT_DIR = Path("data/cube")
+METRICS = Path("metrics/cube.json")
+log = logging.getLogger("stages.cube")
+
+
+def cube_params(params: dict) -> CubeParams:
+    """sensor.cube as CubeParams, the centre resolved (null: the rest hand's box centre)."""
+    cfg = dataclass_params(CubeParams, section(section(params, "sensor"), "cube", "params.yaml: sensor"), "sensor.cube")
+    if cfg.center is None:
+        hand = load_hand_model(section(params, "hand")["model_path"], dtype=torch.float64)
+        rest = hand(torch.zeros(1, 3, dtype=torch.float64), torch.zeros(1, 45, dtype=torch.float64))
+        center = rest_hand_center(hand.v_template.numpy(), rest.joints[0, 0].numpy())
+        cfg = dataclasses.replace(cfg, center=center)
+    return cfg
+
+
+def main() -> int:
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    cfg = cube_params(load_params())
+    start = time.perf_counter()
+    stats = build_cube(FRAMES_DIR, OUT_DIR, cfg)
+    files = list(OUT_DIR.rglob("part-0.parquet"))
+    frames = int(stats["frames"].sum())
+    summary = {"frames": frames, "segments": int(len(stats)), "valid_fraction": round(float(stats["valid"].sum() / frames), 4),
+               "inside_median": float(stats["inside_median"].median()),
+               "bytes_per_frame": round(sum(f.stat().st_size for f in files) / frames, 1),
+               "center": [round(c, 4) for c in cfg.center], "side": cfg.side,
+               "seconds": round(time.perf_counter() - start, 1)}
+    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
+    log.info("%s", json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
