@@ -38,6 +38,8 @@ def repo_copy(tmp_path, monkeypatch):
     params["objects"].update(source="primitives", sample_points=2048)
     params["raw_mocap"].update(objects=list(TINY_OBJECTS), sequences_per_train_object=1, subjects=2, workers=1)
     params["static_grasps"].update(grasps_per_object=1, workers=1)
+    params["frames"].update(workers=1)
+    params["sensor"]["cube"].update(workers=1, sample_points=2048, n_points=500)
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -51,16 +53,24 @@ def repo_copy(tmp_path, monkeypatch):
 TINY_OBJECTS = ("cylinder_can", "box_flat")
 
 
-def _set_param(repo_dir: Path, section: str, key: str, value) -> None:
+def _set_param(repo_dir: Path, dotted: str, value) -> None:
     params = yaml.safe_load((repo_dir / "params.yaml").read_text())
-    params[section][key] = value
+    *path, key = dotted.split(".")
+    node = params
+    for name in path:
+        node = node[name]
+    node[key] = value
     (repo_dir / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def _ran(repo) -> set[str]:
+    return {s.addressing for s in repo.reproduce()}
 
 
 def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
-        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps"}
+        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "frames", "cube"}
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
@@ -71,9 +81,20 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert repo.status() == {}
         manifest = pd.read_parquet(repo_copy / "data/raw_mocap/manifest.parquet")
         assert set(manifest["object"]) == set(TINY_OBJECTS)
-        # a MoCap param re-runs raw_mocap only
-        _set_param(repo_copy, "raw_mocap", "release_fraction", 0.0)
-        assert [s.addressing for s in repo.reproduce()] == ["raw_mocap"]
+        assert (repo_copy / "data/frames/sequences.parquet").is_file()
+        assert json.loads((repo_copy / "metrics/cube.json").read_text())["frames"] > 0
+        # a sensor param re-runs the cube only; a frames param the frames and what follows
+        _set_param(repo_copy, "sensor.cube.side", 0.2)
+        assert _ran(repo) == {"cube"}
+        _set_param(repo_copy, "frames.max_wrist_distance", 0.45)
+        assert _ran(repo) == {"frames", "cube"}
+        # a static-grasp param touches neither
+        _set_param(repo_copy, "static_grasps.grasps_per_object", 2)
+        assert _ran(repo) == {"static_grasps"}
+        # a MoCap param re-runs raw_mocap and the frames built from it (the cube only if the
+        # frames came out different: DVC compares the outputs' hashes)
+        _set_param(repo_copy, "raw_mocap.release_fraction", 0.0)
+        assert {"raw_mocap", "frames"} <= _ran(repo) <= {"raw_mocap", "frames", "cube"}
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()
