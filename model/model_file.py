@@ -1,0 +1,95 @@
+"""Network profiles, and the model file: weights plus the constructor config that rebuilds them.
+
+A model file is ``torch.save({"kind", "config", "state_dict"})``, read back with
+``torch.load(weights_only=True)`` (torch's restricted unpickler: tensors and plain
+containers only, never arbitrary objects).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from model.disp_net import JointDisplacementNet
+from model.init_net import JointInitNet
+from pipeline.atomic import atomic_path
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, unreadable or of an unknown kind."""
+
+
+def model_kinds() -> dict[str, type[nn.Module]]:
+    """Network class by the name stored in a model file."""
+    return {"JointInitNet": JointInitNet, "JointDisplacementNet": JointDisplacementNet}
+
+
+def init_net_profile(name: str) -> dict:
+    """JointInitNet constructor args: "paper" = the published sizes; "default" = the CPU
+    profile (the initializer is cheap, so the same sizes)."""
+    profiles = {
+        "paper": {"object_hidden": [64, 128], "object_dim": 64, "hidden": [128, 256, 128], "dropout": 0.1},
+        "default": {"object_hidden": [64, 128], "object_dim": 64, "hidden": [128, 256, 128], "dropout": 0.1},
+    }
+    if name not in profiles:
+        raise ValueError(f"unknown init_net profile {name!r}; known: {', '.join(profiles)}")
+    return profiles[name]
+
+
+def disp_net_profile(name: str) -> dict:
+    """JointDisplacementNet constructor args (template_joints aside): "paper" = the
+    published sizes (d=256, 4 heads, 2 blocks, FFN 512); "default" = the CPU profile
+    (d=64, 1 block, FFN 128)."""
+    profiles = {
+        "paper": {"point_widths": [64, 128, 128], "embed_widths": [64, 128], "heads": 4, "blocks": 2,
+                  "ffn": 512, "dropout": 0.1},
+        "default": {"point_widths": [32, 64, 32], "embed_widths": [32, 32], "heads": 4, "blocks": 1,
+                    "ffn": 128, "dropout": 0.1},
+    }
+    if name not in profiles:
+        raise ValueError(f"unknown disp_net profile {name!r}; known: {', '.join(profiles)}")
+    return profiles[name]
+
+
+def build_model(kind: str, config: dict) -> nn.Module:
+    """A fresh network of ``kind`` (a :func:`model_kinds` name) from its constructor args."""
+    kinds = model_kinds()
+    if kind not in kinds:
+        raise ModelFileError(f"unknown model kind {kind!r}; known: {', '.join(kinds)}")
+    return kinds[kind](**config)
+
+
+def model_record(model: nn.Module) -> dict:
+    """What a model file holds: kind, config (constructor args) and weights."""
+    return {"kind": type(model).__name__, "config": model.config, "state_dict": model.state_dict()}
+
+
+def save_model(model: nn.Module, path: str | Path) -> Path:
+    """Write ``model`` (a JointInitNet or JointDisplacementNet) atomically to ``path``."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        torch.save(model_record(model), tmp)
+    return path
+
+
+def load_model(path: str | Path, map_location: str | torch.device = "cpu") -> nn.Module:
+    """Rebuild the network saved by :func:`save_model` (in eval mode)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: model file not found")
+    try:
+        record = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:  # torch raises several types for corrupt or foreign files
+        raise ModelFileError(f"{path}: not a readable model file ({type(exc).__name__}: {exc})") from None
+    if not isinstance(record, dict) or not {"kind", "config", "state_dict"} <= set(record):
+        raise ModelFileError(f"{path}: not a model file (expected kind, config and state_dict)")
+    try:
+        model = build_model(record["kind"], record["config"])
+        model.load_state_dict(record["state_dict"])
+    except ModelFileError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+    except (TypeError, RuntimeError) as exc:
+        raise ModelFileError(f"{path}: config and weights do not match ({exc})") from None
+    return model.eval()
