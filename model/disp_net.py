@@ -55,6 +55,15 @@ def positional_encoding_2d(frames: int, joints: int, dim: int) -> torch.Tensor:
     return torch.cat([time, joint], -1)
 
 
+def template_joints(hand) -> torch.Tensor:
+    """The flat, zero-shape hand's 21 rest joints relative to the wrist, (21,3) metres, of a
+    :class:`pipeline.hand.layer.HandModel` (pose 0 = the flat hand)."""
+    zeros = hand.v_template.new_zeros
+    with torch.no_grad():
+        joints = hand(zeros(1, 3), zeros(1, hand.pose_dim)).joints[0]
+    return joints - joints[0]
+
+
 def parent_frame_offsets(joints: torch.Tensor, global_rotations: torch.Tensor) -> torch.Tensor:
     """Each joint in its parent's frame: G_pa(k)^T (j_k - j_pa(k)); 0 for the wrist.
 

@@ -170,7 +170,8 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
 
     with Live(str(live_dir), resume=start > 0, dvcyaml=False, save_dvc_exp=False) as live:
         # epochs checkpointed but not yet logged (killed between the two) are logged now
-        live.step = min(live.step, start) if start > 0 else 0
+        logged = live.summary.get("step", -1) if start > 0 else -1
+        live.step = min(logged + 1, start)
         for epoch in range(live.step, start):
             _log_epoch(live, history[epoch])
         epochs = tqdm(range(start, config.epochs), desc=f"train {type(model).__name__}", unit="epoch",

@@ -1,0 +1,43 @@
+"""L_init, L_disp and the published 0.5/0.5 combination on known tensors."""
+
+from __future__ import annotations
+
+import torch
+
+from model.losses import disp_loss, gears_loss, init_loss
+
+
+def _gt():
+    gt = torch.zeros(1, 2, 21, 3)
+    gt[..., 1:, :] = 0.1
+    return gt
+
+
+def test_init_loss_known_value_ignores_wrist():
+    gt = _gt()
+    pred = gt.clone()
+    pred[..., 0, :] = 5.0  # the wrist is not scored
+    pred[0, 0, 7, 2] += 0.2  # one coordinate off by 0.2 among 2*20*3 = 120
+    assert torch.allclose(init_loss(pred, gt), torch.tensor(0.04 / 120))
+
+
+def test_disp_loss_known_value_and_no_gradient_to_init():
+    gt = _gt()
+    init = (gt + 0.01).requires_grad_(True)
+    disp = torch.full_like(gt, -0.01)
+    disp[..., 0, :] = 0
+    disp[0, 1, 3, 0] += 0.3
+    disp.requires_grad_(True)
+    loss = disp_loss(init, disp, gt)
+    assert torch.allclose(loss, torch.tensor(0.09 / 120))
+    loss.backward()
+    assert init.grad is None
+    assert disp.grad[0, 1, 3, 0] > 0
+
+
+def test_gears_loss_is_the_half_half_sum():
+    gt = _gt()
+    init = gt + 0.02  # every scored coordinate off by 0.02
+    disp = torch.full_like(gt, -0.01)  # halves it
+    expected = 0.5 * 0.02**2 + 0.5 * 0.01**2
+    assert torch.allclose(gears_loss(init, disp, gt), torch.tensor(expected))

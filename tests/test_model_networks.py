@@ -1,0 +1,187 @@
+"""The GEARS networks: shapes, pooling, invariances and the displacement frames."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from model.disp_net import (JointDisplacementNet, parent_frame_offsets, positional_encoding_2d,
+                            template_joints)
+from model.init_net import JointInitNet
+from model.model_file import ModelFileError, disp_net_profile, init_net_profile, load_model, save_model
+from model.pointnet import JointPointNet, ObjectEncoder, masked_mean
+from pipeline.geometry.rotations import axis_angle_to_matrix
+from pipeline.hand.kinematic_tree import CHILD_21, PARENTS_21
+from pipeline.hand.layer import HandModel
+from pipeline.hand.lbs import forward_kinematics
+
+SMALL_DISP = dict(point_widths=(16, 32, 16), embed_widths=(16, 16), heads=2, blocks=1, ffn=32, dropout=0.0)
+
+
+@pytest.fixture(scope="module")
+def template(open_hand):
+    return template_joints(HandModel(open_hand))
+
+
+def _sphere_batch(b=2, t=5, k=12, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    sphere = torch.randn(b, t, 21, k, 6, generator=g) * 0.01
+    mask = torch.rand(b, t, 21, k, generator=g) > 0.4
+    return sphere, mask
+
+
+def _twist_free_fk(template, batch, seed):
+    """Joints (B,21,3) from random twist-free local rotations (root = identity) and the
+    global rotations (B,21,3,3) FK gives them."""
+    g = torch.Generator().manual_seed(seed)
+    aa = torch.zeros(batch, 21, 3)
+    for k in range(1, 16):
+        bone = template[CHILD_21[k - 1]] - template[k]
+        bone = bone / bone.norm()
+        r = torch.randn(batch, 3, generator=g)
+        perp = r - (r @ bone)[:, None] * bone
+        aa[:, k] = perp / perp.norm(dim=1, keepdim=True) * torch.empty(batch, 1).uniform_(-1.0, 1.0, generator=g)
+    frames = forward_kinematics(axis_angle_to_matrix(aa), template.expand(batch, -1, -1), PARENTS_21)
+    return frames[..., :3, 3], frames[..., :3, :3]
+
+
+def test_masked_mean_known_values():
+    feats = torch.tensor([[[1.0, 2.0], [3.0, 4.0], [100.0, 100.0]]])
+    mask = torch.tensor([[True, True, False]])
+    assert torch.equal(masked_mean(feats, mask), torch.tensor([[2.0, 3.0]]))
+    assert torch.equal(masked_mean(feats, torch.zeros_like(mask)), torch.zeros(1, 2))
+
+
+def test_joint_pointnet_ignores_masked_points_and_empty_set_is_zero():
+    net = JointPointNet((8, 16, 16))
+    points, mask = _sphere_batch()
+    out = net(points, mask)
+    assert out.shape == (2, 5, 21, 16)
+    changed = torch.where(mask[..., None], points, torch.randn_like(points) * 5)
+    assert torch.allclose(net(changed, mask), out, atol=1e-6)
+    mask[0, 1, 3] = False
+    out = net(points, mask)
+    assert torch.equal(out[0, 1, 3], torch.zeros(16))
+    assert out[0, 1, 4].abs().sum() > 0
+
+
+def test_pointnets_are_permutation_invariant():
+    points, mask = _sphere_batch()
+    perm = torch.randperm(points.shape[-2], generator=torch.Generator().manual_seed(1))
+    joint_net = JointPointNet((8, 16, 16))
+    assert torch.allclose(joint_net(points[..., perm, :], mask[..., perm]), joint_net(points, mask), atol=1e-6)
+    cube = torch.randn(3, 4, 50, 6)
+    enc = ObjectEncoder((8, 16), 12)
+    assert torch.allclose(enc(cube[..., torch.randperm(50), :]), enc(cube), atol=1e-6)
+
+
+def test_object_encoder_zeroes_invalid_frames():
+    enc = ObjectEncoder((8, 16), 12)
+    cube = torch.randn(2, 3, 40, 6)
+    valid = torch.tensor([[True, False, True], [False, True, True]])
+    out = enc(cube, valid)
+    assert out.shape == (2, 3, 12)
+    zero_response = enc(torch.zeros(1, 40, 6))[0]
+    assert torch.allclose(out[0, 1], zero_response) and torch.allclose(out[1, 0], zero_response)
+    assert torch.allclose(out[0, 0], enc(cube[0, 0][None])[0])
+
+
+def test_init_net_shapes_and_fixed_wrist():
+    net = JointInitNet(**init_net_profile("default"))
+    out = net(torch.randn(2, 6, 252), torch.randn(2, 6, 64, 6), torch.ones(2, 6, dtype=torch.bool))
+    assert out.shape == (2, 6, 21, 3)
+    assert torch.equal(out[..., 0, :], torch.zeros(2, 6, 3))
+    assert out[..., 1:, :].abs().sum() > 0
+
+
+def test_positional_encoding_known_values():
+    pe = positional_encoding_2d(7, 21, 8)
+    assert pe.shape == (7, 21, 8)
+    # time half: sin/cos(t * 10000^(-2i/4)); joint half: the same of the joint index
+    assert torch.allclose(pe[3, 5, 0], torch.tensor(math.sin(3.0)))
+    assert torch.allclose(pe[3, 5, 1], torch.tensor(math.cos(3.0)))
+    assert torch.allclose(pe[3, 5, 2], torch.tensor(math.sin(3.0 / 100.0)))
+    assert torch.allclose(pe[3, 5, 4], torch.tensor(math.sin(5.0)))
+    assert torch.allclose(pe[3, 5, 7], torch.tensor(math.cos(5.0 / 100.0)))
+
+
+def test_parent_frame_offsets_are_rest_bones_scaled(template):
+    joints, rot = _twist_free_fk(template, 4, seed=3)
+    offsets = parent_frame_offsets(joints, rot)
+    assert torch.equal(offsets[:, 0], torch.zeros(4, 3))
+    # FK from the template keeps bone lengths: the offset is the template bone itself
+    bones = template[1:] - template[list(PARENTS_21[1:])]
+    assert torch.allclose(offsets[:, 1:], bones.expand(4, -1, -1), atol=1e-6)
+
+
+@pytest.mark.parametrize("use_attention", [True, False])
+def test_disp_net_shapes(template, use_attention):
+    net = JointDisplacementNet(template, **{**SMALL_DISP, "use_attention": use_attention})
+    init = _twist_free_fk(template, 2 * 5, seed=0)[0].reshape(2, 5, 21, 3)
+    out = net(init, *_sphere_batch())
+    assert out.joints.shape == (2, 5, 21, 3) and out.displacement.shape == (2, 5, 21, 3)
+    assert torch.equal(out.displacement[..., 0, :], torch.zeros(2, 5, 3))
+    assert torch.allclose(out.joints, init + out.displacement)
+
+
+def test_disp_net_default_and_paper_profiles_build(template):
+    for name in ("default", "paper"):
+        net = JointDisplacementNet(template, **disp_net_profile(name))
+        init = _twist_free_fk(template, 3, seed=1)[0].reshape(1, 3, 21, 3)
+        assert net(init, *_sphere_batch(1, 3, 8)).joints.shape == (1, 3, 21, 3)
+
+
+def test_displacement_is_rotated_back_by_the_parent_rotation(template):
+    """Zero point features and a hand-set output Linear (d̄_k = v for every joint): joint k
+    moves by G_pa(k) v, G from forward kinematics of the known local rotations."""
+    net = JointDisplacementNet(template, **{**SMALL_DISP, "use_sensor": False}).eval()
+    v = torch.tensor([0.003, -0.002, 0.005])
+    with torch.no_grad():
+        net.out.weight.zero_()
+        net.out.bias.copy_(v)
+    joints, rot = _twist_free_fk(template, 6, seed=2)
+    init = joints.reshape(2, 3, 21, 3)
+    sphere, mask = _sphere_batch(2, 3)
+    out = net(init, sphere, mask)
+    expected = (rot[:, list(PARENTS_21[1:])] @ v).reshape(2, 3, 20, 3)
+    assert torch.allclose(out.displacement[..., 1:, :], expected, atol=1e-5)
+    assert torch.allclose(out.joints[..., 1:, :], init[..., 1:, :] + expected, atol=1e-5)
+    assert torch.equal(out.joints[..., 0, :], init[..., 0, :])
+
+
+def test_sensor_off_equals_empty_sensor(template):
+    torch.manual_seed(0)
+    net = JointDisplacementNet(template, **SMALL_DISP).eval()
+    off = JointDisplacementNet(template, **{**SMALL_DISP, "use_sensor": False}).eval()
+    off.load_state_dict(net.state_dict())
+    init = _twist_free_fk(template, 6, seed=4)[0].reshape(2, 3, 21, 3)
+    sphere, mask = _sphere_batch(2, 3)
+    empty = net(init, sphere, torch.zeros_like(mask)).joints
+    assert torch.allclose(off(init, sphere, mask).joints, empty, atol=1e-6)
+    assert not torch.allclose(net(init, sphere, mask).joints, empty, atol=1e-6)
+
+
+def test_model_file_round_trip(template, tmp_path):
+    net = JointDisplacementNet(template, **{**SMALL_DISP, "use_attention": False}).eval()
+    path = save_model(net, tmp_path / "disp.pt")
+    loaded = load_model(path)
+    assert type(loaded) is JointDisplacementNet and loaded.config == net.config
+    init = _twist_free_fk(template, 3, seed=5)[0].reshape(1, 3, 21, 3)
+    batch = _sphere_batch(1, 3)
+    assert torch.equal(loaded(init, *batch).joints, net(init, *batch).joints)
+    init_net = JointInitNet(**init_net_profile("default")).eval()
+    assert load_model(save_model(init_net, tmp_path / "init.pt")).config == init_net.config
+
+
+def test_model_file_errors(tmp_path):
+    with pytest.raises(ModelFileError, match="not found"):
+        load_model(tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ModelFileError, match="bad.pt"):
+        load_model(bad)
+    torch.save({"kind": "Nope", "config": {}, "state_dict": {}}, tmp_path / "kind.pt")
+    with pytest.raises(ModelFileError, match="unknown model kind"):
+        load_model(tmp_path / "kind.pt")

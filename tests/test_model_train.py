@@ -1,0 +1,141 @@
+"""The training loop: overfitting a tiny batch, DVCLive logs, and bit-identical resumption."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+
+import pytest
+import torch
+from torch.utils.data import Dataset
+
+from model.disp_net import JointDisplacementNet, template_joints
+from model.init_net import JointInitNet
+from model.losses import disp_batch_loss, init_batch_loss
+from model.model_file import load_model
+from model.train import TrainConfig, seed_everything, train
+from pipeline.hand.layer import HandModel
+
+TINY_INIT = dict(object_hidden=(16, 32), object_dim=16, hidden=(32, 32), dropout=0.1)
+
+
+class WindowSet(Dataset):
+    """Random windows in the batch interface (B windows of T frames)."""
+
+    def __init__(self, n: int, frames: int = 4, points: int = 16, sphere_points: int = 8, seed: int = 0):
+        g = torch.Generator().manual_seed(seed)
+        self.items = []
+        for _ in range(n):
+            joints = torch.randn(frames, 21, 3, generator=g) * 0.03
+            joints[:, 0] = 0
+            init = joints + torch.randn(frames, 21, 3, generator=g) * 0.01
+            init[:, 0] = 0
+            self.items.append({
+                "traj": torch.randn(frames, 252, generator=g),
+                "cube": torch.randn(frames, points, 6, generator=g) * 0.05,
+                "cube_valid": torch.rand(frames, generator=g) > 0.2,
+                "joints": joints,
+                "init_joints": init,
+                "sphere": torch.randn(frames, 21, sphere_points, 6, generator=g) * 0.01,
+                "sphere_mask": torch.rand(frames, 21, sphere_points, generator=g) > 0.3,
+            })
+
+    def __len__(self):
+        return len(self.items)
+
+    def __getitem__(self, i):
+        return self.items[i]
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny tensors: one thread is several times faster than two on a shared 2-core box."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _init_net(seed=0):
+    seed_everything(seed)
+    return JointInitNet(**TINY_INIT)
+
+
+def _weights(model):
+    return [t.clone() for t in model.state_dict().values()]
+
+
+def test_init_net_overfits_a_tiny_batch(tmp_path):
+    config = TrainConfig(epochs=40, batch_size=2, lr=1e-2, t0=1000, eta_min=1e-2)
+    model = _init_net()
+    result = train(model, WindowSet(2), init_batch_loss, config, tmp_path, progress=False)
+    losses = [h["train/loss"] for h in result.history]
+    assert losses[-1] < losses[0] / 10
+
+
+def test_disp_net_overfits_a_tiny_batch(tmp_path, open_hand):
+    seed_everything(0)
+    model = JointDisplacementNet(template_joints(HandModel(open_hand)), point_widths=(16, 32, 16),
+                                 embed_widths=(16, 16), heads=2, blocks=1, ffn=32, dropout=0.0)
+    config = TrainConfig(epochs=40, batch_size=2, lr=1e-2, t0=1000, eta_min=1e-2)
+    result = train(model, WindowSet(2), disp_batch_loss, config, tmp_path, progress=False)
+    losses = [h["train/loss"] for h in result.history]
+    assert losses[-1] < losses[0] / 10
+
+
+def _read_tsv(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh, delimiter="\t"))
+
+
+def test_resume_after_interruption_is_bit_identical(tmp_path):
+    config = TrainConfig(epochs=4, batch_size=2, lr=1e-3, t0=2, eta_min=1e-4)
+    data, val = WindowSet(6, seed=1), WindowSet(2, seed=2)
+    reference = train(_init_net(), data, init_batch_loss, config, tmp_path / "ref", val_dataset=val, progress=False)
+
+    calls = {"n": 0}
+
+    def dies_in_epoch_2(model, batch):
+        calls["n"] += 1
+        if calls["n"] == 10:  # 3 batches + 1 validation batch per epoch: epoch 2, batch 2
+            raise RuntimeError("killed")
+        return init_batch_loss(model, batch)
+
+    with pytest.raises(RuntimeError, match="killed"):
+        train(_init_net(), data, dies_in_epoch_2, config, tmp_path / "run", val_dataset=val, progress=False)
+    torch.manual_seed(1234)  # a new process: other global RNG state, other initial weights
+    resumed = train(_init_net(seed=7), data, init_batch_loss, config, tmp_path / "run", val_dataset=val,
+                    progress=False)
+    assert all(torch.equal(a, b) for a, b in zip(_weights(reference.model), _weights(resumed.model)))
+    assert resumed.history == reference.history
+    rows = _read_tsv(tmp_path / "run" / "live" / "plots" / "metrics" / "train" / "loss.tsv")
+    assert [int(r["step"]) for r in rows] == [0, 1, 2, 3]
+    assert [float(r["loss"]) for r in rows] == [h["train/loss"] for h in reference.history]
+    loaded = load_model(resumed.model_path)
+    assert all(torch.equal(a, b) for a, b in zip(_weights(loaded), _weights(reference.model)))
+
+
+def test_training_longer_continues_the_run(tmp_path):
+    """Raising ``epochs`` resumes from the finished run's checkpoint; epochs missing from
+    the logs are logged from the checkpoint's history."""
+    data = WindowSet(4, seed=3)
+    short = TrainConfig(epochs=2, batch_size=2, t0=2)
+    long = TrainConfig(epochs=3, batch_size=2, t0=2)
+    reference = train(_init_net(), data, init_batch_loss, long, tmp_path / "ref", progress=False)
+    train(_init_net(), data, init_batch_loss, short, tmp_path / "run", progress=False)
+    shutil.rmtree(tmp_path / "run" / "live")  # as if killed before the logs were written
+    continued = train(_init_net(seed=5), data, init_batch_loss, long, tmp_path / "run", progress=False)
+    assert all(torch.equal(a, b) for a, b in zip(_weights(reference.model), _weights(continued.model)))
+    rows = _read_tsv(tmp_path / "run" / "live" / "plots" / "metrics" / "train" / "loss.tsv")
+    assert [float(r["loss"]) for r in rows] == [h["train/loss"] for h in reference.history]
+
+
+def test_checkpoint_with_other_settings_starts_over(tmp_path):
+    data = WindowSet(4, seed=4)
+    train(_init_net(), data, init_batch_loss, TrainConfig(epochs=2, batch_size=2, lr=1e-2), tmp_path / "run",
+          progress=False)
+    config = TrainConfig(epochs=2, batch_size=2, lr=1e-3)
+    fresh = train(_init_net(), data, init_batch_loss, config, tmp_path / "ref", progress=False)
+    rerun = train(_init_net(), data, init_batch_loss, config, tmp_path / "run", progress=False)
+    assert rerun.history == fresh.history
+    assert (tmp_path / "run" / "checkpoint.stale.pt").is_file()
