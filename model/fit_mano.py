@@ -203,6 +203,8 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
         raise FitInputError(f"target joints must have shape (T, 21, 3), got {tuple(target_joints.shape)}")
     if not torch.isfinite(target_joints).all():
         raise FitInputError("target joints contain NaN or infinite values")
+    if optimizer not in ("lbfgs", "adam"):
+        raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
     dtype = hand.v_template.dtype
     target = target_joints.to(dtype=dtype, device=hand.v_template.device)
     frames = target.shape[0]
@@ -228,10 +230,8 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
     if optimizer == "lbfgs":
         opt = torch.optim.LBFGS(params, lr=1.0, max_iter=10, history_size=20, line_search_fn="strong_wolfe",
                                 tolerance_grad=1e-9, tolerance_change=1e-12)
-    elif optimizer == "adam":
-        opt = torch.optim.Adam(params, lr=lr)
     else:
-        raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
+        opt = torch.optim.Adam(params, lr=lr)
     for _ in range(iterations):
         opt.step(closure)
     betas, orient, pose, transl = (p.detach() for p in params)

@@ -14,17 +14,6 @@ import torch
 from torch import nn
 
 
-def masked_mean(features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """Mean over the point axis of the valid points; an empty set gives exactly zero.
-
-    features (..., K, C), mask (..., K) bool -> (..., C).
-    """
-    weights = mask.to(features.dtype)[..., None]
-    total = (features * weights).sum(-2)
-    count = weights.sum(-2).clamp(min=1.0)
-    return total / count
-
-
 def _point_mlp(widths: Sequence[int], layer_norm: bool, last_activation: bool) -> nn.Sequential:
     """Per-point MLP widths[0] -> ... -> widths[-1] (ReLU between layers, optional LayerNorm)."""
     layers: list[nn.Module] = []
@@ -62,8 +51,10 @@ class ObjectEncoder(nn.Module):
 
 class JointPointNet(nn.Module):
     """Feature of one joint's sphere-sensor point set: per-point 7 -> widths (ReLU between
-    layers), the 7th input channel being the validity mask, then masked mean pooling.
-    Padded points never reach the output and an empty set gives exactly zero.
+    layers), the 7th input channel being the validity mask, then the mean over the valid
+    points. Only valid points are computed (gathered, pooled by index_add), which is the
+    published dense masked mean exactly: padded points never reach the output, an empty
+    set gives exactly zero, and the mask channel of every computed point is 1.
 
     Published widths: (64, 128, 128).
     """
@@ -75,6 +66,11 @@ class JointPointNet(nn.Module):
 
     def forward(self, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """points (..., K, 6) in the joint's frame, mask (..., K) bool -> (..., out_dim)."""
-        m = mask.to(points.dtype)[..., None]
-        x = torch.cat([points * m, m], -1)
-        return masked_mean(self.point_mlp(x), mask)
+        lead, k = points.shape[:-2], points.shape[-2]
+        flat_mask = mask.reshape(-1, k)
+        set_index, point_index = flat_mask.nonzero(as_tuple=True)
+        valid = points.reshape(-1, k, 6)[set_index, point_index]  # (P,6)
+        feats = self.point_mlp(torch.cat([valid, valid.new_ones(len(valid), 1)], -1))  # (P,C)
+        total = feats.new_zeros(flat_mask.shape[0], self.out_dim).index_add_(0, set_index, feats)
+        count = flat_mask.sum(-1, keepdim=True).clamp(min=1).to(feats.dtype)
+        return (total / count).reshape(*lead, self.out_dim)

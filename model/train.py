@@ -24,7 +24,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
-from model.model_file import save_model
+from model.model_io import save_model
 from pipeline.atomic import atomic_path
 
 log = logging.getLogger("model.train")
@@ -131,7 +131,7 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
     tensors, collated by stacking) minimizing ``loss_fn(model, batch)``.
 
     Writes ``out_dir/checkpoint.pt`` after every epoch and ``out_dir/{model_name}`` (see
-    :func:`model.model_file.load_model`) at the end; DVCLive logs ``train/loss`` (mean
+    :func:`model.model_io.load_model`) at the end; DVCLive logs ``train/loss`` (mean
     over the epoch's batches), ``val/loss`` (when ``val_dataset`` is given) and ``lr`` to
     ``live_dir`` (default ``out_dir/live``). An existing checkpoint with the same settings
     is resumed; one with different settings is set aside (logged) and training starts over.

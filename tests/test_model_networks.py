@@ -10,8 +10,9 @@ import torch
 from model.disp_net import (JointDisplacementNet, parent_frame_offsets, positional_encoding_2d,
                             template_joints)
 from model.init_net import JointInitNet
-from model.model_file import ModelFileError, disp_net_profile, init_net_profile, load_model, save_model
-from model.pointnet import JointPointNet, ObjectEncoder, masked_mean
+from model.model_io import ModelFileError, load_model, save_model
+from model.profiles import disp_net_profile, init_net_profile
+from model.pointnet import JointPointNet, ObjectEncoder
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.kinematic_tree import CHILD_21, PARENTS_21
 from pipeline.hand.layer import HandModel
@@ -47,11 +48,19 @@ def _twist_free_fk(template, batch, seed):
     return frames[..., :3, 3], frames[..., :3, :3]
 
 
-def test_masked_mean_known_values():
-    feats = torch.tensor([[[1.0, 2.0], [3.0, 4.0], [100.0, 100.0]]])
-    mask = torch.tensor([[True, True, False]])
-    assert torch.equal(masked_mean(feats, mask), torch.tensor([[2.0, 3.0]]))
-    assert torch.equal(masked_mean(feats, torch.zeros_like(mask)), torch.zeros(1, 2))
+def test_joint_pointnet_is_the_mean_of_the_valid_points_features():
+    """Against the dense reference: every point through the MLP with its mask channel,
+    then the plain mean over the valid ones."""
+    net = JointPointNet((8, 16, 16))
+    points, mask = _sphere_batch(1, 2, 6)
+    out = net(points, mask)
+    with torch.no_grad():
+        dense = net.point_mlp(torch.cat([points, mask[..., None].float()], -1))
+    for t in range(2):
+        for j in range(21):
+            m = mask[0, t, j]
+            expected = dense[0, t, j][m].mean(0) if m.any() else torch.zeros(16)
+            assert torch.allclose(out[0, t, j], expected, atol=1e-6)
 
 
 def test_joint_pointnet_ignores_masked_points_and_empty_set_is_zero():

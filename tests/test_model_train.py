@@ -12,7 +12,7 @@ from torch.utils.data import Dataset
 from model.disp_net import JointDisplacementNet, template_joints
 from model.init_net import JointInitNet
 from model.losses import disp_batch_loss, init_batch_loss
-from model.model_file import load_model
+from model.model_io import load_model
 from model.train import TrainConfig, seed_everything, train
 from pipeline.hand.layer import HandModel
 
