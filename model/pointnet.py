@@ -46,7 +46,7 @@ class ObjectEncoder(nn.Module):
         code (their feature is then the network's response to zeros). -> (..., out_dim)."""
         if valid is not None:
             cube = cube * valid.to(cube.dtype)[..., None, None]
-        return self.head(self.point_mlp(cube).amax(-2))
+        return self.head(self.point_mlp(cube).max(-2).values)
 
 
 class JointPointNet(nn.Module):
