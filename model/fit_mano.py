@@ -9,8 +9,9 @@ a 1 mm^2 joint error; poses in radians):
 
 with one beta per sequence and theta_t the 45-D articulation (flat_hand_mean convention:
 0 is the flat hand); the global orientation is fitted but not regularized (its axis-angle
-wraps at pi). The rotations start from analytic IK (twist-free, the root from the palm),
-the shape from 0. During the optimization only the 16 joints and the 5 fingertip vertices
+wraps at pi). Start values (:func:`initial_parameters`): rotations from analytic IK
+(twist-free, the root from the palm), then the shape and translations in closed form for
+those rotations (joints are linear in them), twice over; then L-BFGS. During the optimization only the 16 joints and the 5 fingertip vertices
 are posed (:func:`posed_joints`); the full mesh is posed once at the end.
 """
 
