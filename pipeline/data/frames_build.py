@@ -17,7 +17,7 @@ from pathlib import Path
 
 import trimesh
 
-from pipeline.atomic import atomic_path
+from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import write_frames
 from pipeline.data.frames import FrameParams, SurfaceQuery, canonical_segments
 from pipeline.data.grab import read_grab_sequence
@@ -87,13 +87,11 @@ def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: st
                 raise DataFormatError(f"{mesh}: object {seg.object_name!r} has a different mesh than {known[0]}")
     if not segments:
         raise DataFormatError(f"{', '.join(map(str, roots))}: no interaction segments found")
-    out_dir = Path(out_dir)
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    for name, (mesh, _) in sorted(meshes.items()):
-        with atomic_path(out_dir / "objects" / f"{name}.ply") as tmp:
-            shutil.copyfile(mesh, tmp)
-    table = write_frames(out_dir, segments, {"fps": params.fps, "min_frames": params.min_frames,
-                                             "max_wrist_distance": params.max_wrist_distance})
+    with atomic_dir(out_dir) as tmp_dir:
+        for name, (mesh, _) in sorted(meshes.items()):
+            (tmp_dir / "objects").mkdir(exist_ok=True)
+            shutil.copyfile(mesh, tmp_dir / "objects" / f"{name}.ply")
+        table = write_frames(tmp_dir, segments, {"fps": params.fps, "min_frames": params.min_frames,
+                                                 "max_wrist_distance": params.max_wrist_distance})
     log.info("frames: %d segments, %d frames from %d files", len(table), int(table["frames"].sum()), len(files))
     return table

@@ -22,6 +22,7 @@ import pyarrow as pa
 import torch
 import trimesh
 
+from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import (check_schema, column_array, fixed_list, index_dtype, read_object_samples,
                                          read_row_group, read_sequences, write_object_samples, write_row_groups)
 from pipeline.data.frames import sequence_seed
@@ -116,14 +117,16 @@ def build_cube(frames_dir: str | Path, out_dir: str | Path, params: CubeParams) 
     for f in seqs["file"].unique():
         check_schema(frames_dir / f, "frames")
     samples = object_samples(frames_dir, seqs["object"].tolist(), params.sample_points, params.seed)
-    samples_file = out_dir / "objects.parquet"
-    write_object_samples(samples_file, {k: (p.astype(np.float32), n.astype(np.float32)) for k, (p, n) in samples.items()},
-                         {"sample_points": params.sample_points, "seed": params.seed})
-    parts = seqs.groupby("file", sort=True).agg(object=("object", "first"), frames=("frames", "sum")).reset_index()
-    jobs = [_CubeJob(r.file, r.file, r.object) for r in parts.itertuples()]
-    work = functools.partial(_cube_partition, str(frames_dir), str(out_dir), params, str(samples_file))
-    rows = map_jobs(work, jobs, params.workers, "cube", "segment",
-                    [int((seqs["file"] == j.frames_file).sum()) for j in jobs])
+    with atomic_dir(out_dir) as tmp_dir:
+        samples_file = tmp_dir / "objects.parquet"
+        write_object_samples(samples_file, {k: (p.astype(np.float32), n.astype(np.float32))
+                                            for k, (p, n) in samples.items()},
+                             {"sample_points": params.sample_points, "seed": params.seed})
+        parts = seqs.groupby("file", sort=True).agg(object=("object", "first")).reset_index()
+        jobs = [_CubeJob(r.file, r.file, r.object) for r in parts.itertuples()]
+        work = functools.partial(_cube_partition, str(frames_dir), str(tmp_dir), params, str(samples_file))
+        rows = map_jobs(work, jobs, params.workers, "cube", "segment",
+                        [int((seqs["file"] == j.frames_file).sum()) for j in jobs])
     return pd.DataFrame(rows).sort_values("sequence", ignore_index=True)
 
 
