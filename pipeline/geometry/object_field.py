@@ -62,6 +62,16 @@ class ObjectField:
         d = d + np.linalg.norm((idx - clamped) * pitch, axis=1)
         return d.reshape(points.shape[:-1])
 
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        """(...,3) points -> (...) bool, True inside the object. Watertight: ray-parity
+        occupancy (majority of 3 rays, ~10x faster than the signed distance); otherwise the
+        sign of :meth:`signed_distance`."""
+        if not self.watertight:
+            return self.signed_distance(points) < 0
+        pts = np.ascontiguousarray(self._frame(points).reshape(-1, 3), dtype=np.float32)
+        occ = self._scene.compute_occupancy(o3d.core.Tensor(pts), nsamples=3).numpy()
+        return occ.reshape(points.shape[:-1]) > 0.5
+
     def signed_distance(self, points: np.ndarray) -> np.ndarray:
         """(...,3) points -> (...) signed distance in metres (negative inside)."""
         pts = np.ascontiguousarray(self._frame(points).reshape(-1, 3), dtype=np.float32)

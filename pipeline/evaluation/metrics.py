@@ -1,0 +1,311 @@
+"""The four hand-object metrics: MPJPE, penetration depth, intersection volume, contact IoU.
+
+Definitions (DESIGN.md "Metrics"):
+
+- MPJPE (mm): mean Euclidean error over the 21 joints and all frames.
+- PD (mm): per frame the largest depth of the hand's vertices inside the object (0 if none);
+  mean over frames.
+- IV (cm^3): voxels of a lattice at ``pitch`` (object frame, centres at ``(k + 1/2) pitch``)
+  whose centres lie inside both the sealed hand and the object; mean over frames. A frame
+  whose meshes neither cross (FCL) nor contain one another has IV = 0 exactly and no voxels
+  are tested.
+- Contact map: object vertex in contact when it lies inside the sealed hand or within
+  ``threshold`` (2 mm) of the hand's surface (a penetrating hand touches the object where
+  it penetrates, so inside counts). C-IoU (%): IoU of predicted vs ground-truth maps, mean
+  over the frames where either map has a contact (NaN when there is none).
+
+All hand arrays are in the **object's frame** unless a function says otherwise
+(:func:`to_object_frame`); metres in, the unit named by the function out. Every metric
+returns ``(mean, per_frame)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import open3d as o3d
+import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from pipeline.evaluation.collision import (mesh_collision_object, meshes_collide,
+                                           surface_candidate_triangles)
+from pipeline.evaluation.seal import seal_hand
+from pipeline.geometry.object_field import ObjectField
+
+CONTACT_THRESHOLD = 0.002
+IV_PITCH = 0.005
+
+
+def to_object_frame(points: np.ndarray, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
+    """World points (T,N,3) -> the object's frame, given its poses R_t (T,3,3), t_t (T,3)
+    (object vertices at frame t are ``R_t v + t_t``): ``R_t^T (p - t_t)``. Metres."""
+    return np.einsum("tnj,tjk->tnk", points - translations[:, None], rotations)
+
+
+def mpjpe_mm(pred_joints: np.ndarray, gt_joints: np.ndarray) -> tuple[float, np.ndarray]:
+    """Mean per-joint position error. (T,J,3), (T,J,3) metres -> (mean mm, per frame (T,) mm)."""
+    per_frame = np.linalg.norm(pred_joints - gt_joints, axis=-1).mean(-1) * 1e3
+    return float(per_frame.mean()), per_frame
+
+
+def contact_iou_pct(pred_maps: np.ndarray, gt_maps: np.ndarray) -> tuple[float, np.ndarray]:
+    """C-IoU of contact maps (T,N) bool -> (mean %, per frame (T,) %, NaN where neither map
+    has a contact); the mean is over the frames with a contact (NaN if there are none)."""
+    union = (pred_maps | gt_maps).sum(1)
+    inter = (pred_maps & gt_maps).sum(1)
+    per_frame = np.full(len(union), np.nan)
+    has = union > 0
+    per_frame[has] = 100.0 * inter[has] / union[has]
+    return (float(per_frame[has].mean()) if has.any() else float("nan")), per_frame
+
+
+@dataclass
+class ObjectGeometry:
+    """One object mesh prepared once for the metrics (its own frame, metres).
+
+    ``field`` answers exact signed distances and, from a grid at ``grid_pitch``, fast ones
+    that are off by at most ``grid_error = sqrt(3) grid_pitch`` (trilinear interpolation of
+    a 1-Lipschitz function); ``collision`` is its FCL BVH. Voxel occupancies for the IV are
+    computed on first use per pitch and kept.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    watertight: bool
+    field: ObjectField
+    grid_error: float
+    collision: object
+    bounds: np.ndarray
+    components: list = field(repr=False)
+    _occupancy: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def from_mesh(cls, mesh: trimesh.Trimesh, watertight: bool | None = None,
+                  grid_pitch: float = 0.003) -> "ObjectGeometry":
+        """Prepare ``mesh`` (its vertices in its own frame, metres); ``watertight`` defaults
+        to trimesh's check (not watertight: signs from the closest triangle's normal)."""
+        watertight = bool(mesh.is_watertight) if watertight is None else watertight
+        error = float(np.sqrt(3.0) * grid_pitch)
+        fld = ObjectField(mesh, watertight, grid_pitch=grid_pitch if watertight else None,
+                          grid_margin=2 * error + grid_pitch)
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        _, label = connected_components(coo_matrix(
+            (np.ones(faces.size), (np.repeat(faces[:, 0], 3), faces.ravel())), shape=(len(vertices),) * 2), directed=False)
+        used = np.unique(faces)
+        components = [used[label[used] == k] for k in np.unique(label[used])]
+        return cls(vertices, faces, watertight, fld, error, mesh_collision_object(vertices, faces),
+                   np.stack([vertices.min(0), vertices.max(0)]), components)
+
+    def voxel_occupancy(self, pitch: float) -> tuple[np.ndarray, np.ndarray]:
+        """(k0 (3,) int, occupied (nx,ny,nz) bool): lattice cells ``k0 + index`` (centres
+        ``(k + 1/2) pitch``) over the object's bounds whose centre is inside the object."""
+        key = float(pitch)
+        if key not in self._occupancy:
+            k0 = np.ceil(self.bounds[0] / pitch - 0.5).astype(int)
+            k1 = np.floor(self.bounds[1] / pitch - 0.5).astype(int)
+            shape = np.maximum(k1 - k0 + 1, 0)
+            axes = [(k0[i] + np.arange(shape[i]) + 0.5) * pitch for i in range(3)]
+            centres = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+            self._occupancy[key] = (k0, self.field.inside(centres) if centres.size else np.zeros(shape, bool))
+        return self._occupancy[key]
+
+
+def _signed_distances(obj: ObjectGeometry, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distances of points (T,V,3) to the object, exact where they could be inside
+    or on it. Returns (exact (T,V) with NaN where not computed, lower bound of |d| (T,V));
+    a NaN entry is certainly outside the object."""
+    exact = np.full(points.shape[:-1], np.nan)
+    if obj.watertight:
+        approx = obj.field.fast_signed_distance(points)
+        near = approx <= obj.grid_error
+        lower = np.maximum(approx - obj.grid_error, 0.0)
+    else:  # the normal-sign heuristic is not Lipschitz: outside the bounds is the only safe cut
+        gap = np.maximum(np.maximum(obj.bounds[0] - points, points - obj.bounds[1]), 0.0)
+        lower = np.linalg.norm(gap, axis=-1)
+        near = lower <= 0.0
+    if near.any():
+        exact[near] = obj.field.signed_distance(points[near])
+        lower[near] = np.abs(exact[near])
+    return exact, lower
+
+
+def _hand_scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(faces, dtype=np.uint32)))
+    return scene
+
+
+def _inside(scene: o3d.t.geometry.RaycastingScene, points: np.ndarray) -> np.ndarray:
+    """Points (N,3) inside the scene's closed mesh (ray parity)."""
+    if len(points) == 0:
+        return np.zeros(0, bool)
+    pts = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
+    return scene.compute_occupancy(pts).numpy() > 0.5
+
+
+def _in_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    return np.flatnonzero(np.all((points >= lo) & (points <= hi), 1))
+
+
+def _frame_iv(obj: ObjectGeometry, scene, vertices: np.ndarray, pitch: float) -> float:
+    """Intersection volume (cm^3) of one frame's sealed hand (scene) and the object."""
+    k0, occupied = obj.voxel_occupancy(pitch)
+    lo = np.maximum(np.ceil(vertices.min(0) / pitch - 0.5).astype(int) - k0, 0)
+    hi = np.minimum(np.floor(vertices.max(0) / pitch - 0.5).astype(int) - k0 + 1, occupied.shape)
+    if np.any(hi <= lo):
+        return 0.0
+    cells = np.argwhere(occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo + k0
+    count = int(_inside(scene, (cells + 0.5) * pitch).sum())
+    return count * pitch**3 * 1e6
+
+
+@dataclass
+class FrameMetrics:
+    """Per-frame results of :func:`hand_object_metrics` (T frames, N object vertices):
+    pd_mm (T,); iv_cm3 (T,) and collides (T,) bool (None when IV is not asked);
+    contacts (T,N) bool (None when not asked)."""
+
+    pd_mm: np.ndarray
+    iv_cm3: np.ndarray | None
+    collides: np.ndarray | None
+    contacts: np.ndarray | None
+
+
+def _longest_edges(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = vertices[faces]
+    return np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=-1).max(1)
+
+
+def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, exact: np.ndarray, lower: np.ndarray,
+           want_contacts: bool, iv_pitch: float | None, threshold: float) -> tuple[np.ndarray | None, bool, float]:
+    """(contact map (N,) or None, collides, IV cm^3) of one frame; see hand_object_metrics.
+
+    Every hand point within ``threshold`` of the object surface lies on a face whose vertices
+    are all within its longest edge L + threshold of that surface (the "band"); the faces
+    that can cross the surface are those within L. With no band face the surfaces neither
+    touch nor cross, and the only remaining overlap is containment of a whole part.
+    """
+    contact = np.zeros(len(obj.vertices), bool) if want_contacts else None
+    longest = _longest_edges(verts, faces)
+    worst = lower[faces].max(1)
+    band = np.flatnonzero(worst <= longest + threshold)
+    hand_inside = bool((exact < 0).any())
+    lo, hi = verts.min(0), verts.max(0)
+    if len(band) == 0:
+        # no surface within reach: an object component lies wholly inside the hand or not at all
+        maybe = [c for c in obj.components if np.all(obj.vertices[c].min(0) >= lo) and np.all(obj.vertices[c].max(0) <= hi)]
+        if not maybe and not hand_inside:
+            return contact, False, 0.0
+        scene = _hand_scene(verts, faces)
+        held = [c for c in maybe if _inside(scene, obj.vertices[c[:1]])[0]]
+        if want_contacts:
+            for c in held:
+                contact[c] = True
+        collides = hand_inside or bool(held)
+        return contact, collides, (_frame_iv(obj, scene, verts, iv_pitch) if collides and iv_pitch is not None else 0.0)
+    crossing = worst[band] <= longest[band]
+    collides = hand_inside or (bool(crossing.any()) and meshes_collide(
+        mesh_collision_object(verts, faces[band[crossing]]), obj.collision))
+    if not want_contacts and not collides:
+        return contact, False, 0.0
+    scene = _hand_scene(verts, faces if collides else faces[band])
+    if want_contacts:
+        # a point within threshold of a band face is within threshold + L/sqrt(3) of one of
+        # its vertices (no point of a triangle is farther than L/sqrt(3) from all three);
+        # within threshold of a vertex it is in contact outright
+        band_vertices = verts[np.unique(faces[band])]
+        reach = threshold + float(longest[band].max()) / np.sqrt(3.0)
+        sel = _in_box(obj.vertices, band_vertices.min(0) - reach, band_vertices.max(0) + reach)
+        if len(sel):
+            dist, _ = cKDTree(band_vertices).query(obj.vertices[sel], distance_upper_bound=reach)
+            contact[sel[dist <= threshold]] = True
+            ask = sel[np.isfinite(dist) & (dist > threshold)]
+            if len(ask):
+                pts = o3d.core.Tensor(np.ascontiguousarray(obj.vertices[ask], dtype=np.float32))
+                contact[ask] = scene.compute_distance(pts).numpy() <= threshold
+        if collides:  # object vertices inside the hand touch it too
+            inner = _in_box(obj.vertices, lo, hi)
+            inner = inner[~contact[inner]]
+            contact[inner[_inside(scene, obj.vertices[inner])]] = True
+    return contact, collides, (_frame_iv(obj, scene, verts, iv_pitch) if collides and iv_pitch is not None else 0.0)
+
+
+def hand_object_metrics(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_faces: np.ndarray, *,
+                        contacts: bool = True, iv_pitch: float | None = IV_PITCH,
+                        threshold: float = CONTACT_THRESHOLD) -> FrameMetrics:
+    """PD, IV and the contact maps of a hand sequence against one object, in one pass.
+
+    hand_vertices (T,V,3) metres in the object's frame; hand_faces (F,3) (holes, e.g.
+    MANO's wrist, are sealed here; PD uses the V original vertices); iv_pitch: voxel pitch
+    (m), None to skip IV; threshold (m): contact distance. The IV of a frame is computed
+    only when the hand and object collide: their triangles cross (FCL, on the hand's
+    triangles that can reach the surface) or one contains a part of the other.
+    """
+    n_orig = hand_vertices.shape[1]
+    verts, faces = seal_hand(hand_vertices, hand_faces)
+    exact, lower = _signed_distances(obj, verts)
+    pd = np.where(np.isnan(exact[:, :n_orig]), 0.0, np.maximum(-exact[:, :n_orig], 0.0)).max(1) * 1e3
+    t = len(verts)
+    maps = np.zeros((t, len(obj.vertices)), bool) if contacts else None
+    iv = np.zeros(t) if iv_pitch is not None else None
+    collides = np.zeros(t, bool)
+    for i in range(t):
+        frame_map, collides[i], volume = _frame(obj, verts[i], faces, exact[i], lower[i], contacts, iv_pitch, threshold)
+        if contacts:
+            maps[i] = frame_map
+        if iv_pitch is not None:
+            iv[i] = volume
+    return FrameMetrics(pd, iv, collides if iv_pitch is not None else None, maps)
+
+
+def penetration_depth_mm(obj: ObjectGeometry, hand_vertices: np.ndarray) -> tuple[float, np.ndarray]:
+    """PD: hand_vertices (T,V,3) metres (object frame) -> (mean mm, per frame (T,) mm)."""
+    exact, _ = _signed_distances(obj, hand_vertices)
+    per_frame = np.where(np.isnan(exact), 0.0, np.maximum(-exact, 0.0)).max(1) * 1e3
+    return float(per_frame.mean()), per_frame
+
+
+def intersection_volume_cm3(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_faces: np.ndarray,
+                            pitch: float = IV_PITCH) -> tuple[float, np.ndarray]:
+    """IV: hand (T,V,3) metres (object frame), faces (F,3) -> (mean cm^3, per frame (T,) cm^3)."""
+    res = hand_object_metrics(obj, hand_vertices, hand_faces, contacts=False, iv_pitch=pitch)
+    return float(res.iv_cm3.mean()), res.iv_cm3
+
+
+def contact_maps(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_faces: np.ndarray,
+                 threshold: float = CONTACT_THRESHOLD) -> np.ndarray:
+    """Contact maps (T,N) bool on the object's N vertices; hand (T,V,3) metres, object frame."""
+    return hand_object_metrics(obj, hand_vertices, hand_faces, contacts=True, iv_pitch=None,
+                               threshold=threshold).contacts
+
+
+def evaluate_sequence(pred_vertices: np.ndarray, gt_vertices: np.ndarray, pred_joints: np.ndarray,
+                      gt_joints: np.ndarray, hand_faces: np.ndarray, object_mesh: trimesh.Trimesh | ObjectGeometry,
+                      object_rotations: np.ndarray, object_translations: np.ndarray,
+                      iv_pitch: float = IV_PITCH) -> dict:
+    """All four metrics of a predicted hand sequence against the ground truth.
+
+    pred/gt_vertices (T,V,3), pred/gt_joints (T,21,3) metres, world frame; hand_faces
+    (F,3); object_mesh in its own frame (or prepared); object_rotations (T,3,3) and
+    object_translations (T,3): object vertices at frame t are ``R_t v + t_t``; iv_pitch (m).
+    PD and IV are the prediction's. Returns ``mpjpe_mm``, ``pd_mm``, ``iv_cm3``,
+    ``ciou_pct`` (floats) and ``<metric>_per_frame`` arrays (T,) beside them, plus
+    ``collides_per_frame`` (T,) bool.
+    """
+    obj = object_mesh if isinstance(object_mesh, ObjectGeometry) else ObjectGeometry.from_mesh(object_mesh)
+    pred_local = to_object_frame(pred_vertices, object_rotations, object_translations)
+    gt_local = to_object_frame(gt_vertices, object_rotations, object_translations)
+    pred = hand_object_metrics(obj, pred_local, hand_faces, contacts=True, iv_pitch=iv_pitch)
+    gt_maps = contact_maps(obj, gt_local, hand_faces)
+    mpjpe, mpjpe_frames = mpjpe_mm(pred_joints, gt_joints)
+    ciou, ciou_frames = contact_iou_pct(pred.contacts, gt_maps)
+    return {"mpjpe_mm": mpjpe, "pd_mm": float(pred.pd_mm.mean()), "iv_cm3": float(pred.iv_cm3.mean()),
+            "ciou_pct": ciou, "frames": int(len(pred_vertices)),
+            "mpjpe_mm_per_frame": mpjpe_frames, "pd_mm_per_frame": pred.pd_mm,
+            "iv_cm3_per_frame": pred.iv_cm3, "ciou_pct_per_frame": ciou_frames,
+            "collides_per_frame": pred.collides}
