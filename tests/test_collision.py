@@ -1,12 +1,11 @@
-"""FCL broad phase: mesh-mesh collision, contacts, and the candidate-triangle cut."""
+"""FCL broad phase: mesh-mesh collision and the candidate-triangle cut."""
 
 from __future__ import annotations
 
 import numpy as np
 import trimesh
 
-from pipeline.evaluation.collision import (mesh_collision_object, mesh_contacts, meshes_collide,
-                                           surface_candidate_triangles)
+from pipeline.evaluation.collision import mesh_collision_object, meshes_collide, surface_candidate_triangles
 from pipeline.geometry.object_field import ObjectField
 
 
@@ -21,16 +20,6 @@ def test_boxes_collide_when_they_overlap_and_not_when_apart():
     assert not meshes_collide(a, _obj(box, (0.0201, 0.0, 0.0)))
     # containment: no crossing triangles (callers test containment themselves)
     assert not meshes_collide(_obj(trimesh.creation.box((0.1, 0.1, 0.1))), a)
-
-
-def test_contacts_lie_on_the_intersection():
-    box = trimesh.creation.box((0.02, 0.02, 0.02))
-    offset = np.array([0.015, 0.004, 0.003])  # no coplanar faces
-    pts = mesh_contacts(_obj(box), _obj(box, offset))
-    assert len(pts) > 0
-    # contacts lie on both boxes' surfaces, i.e. inside the overlap box [offset - 0.01, 0.01]
-    assert np.all((pts >= offset - 0.01 - 1e-9) & (pts <= 0.01 + 1e-9))
-    assert len(mesh_contacts(_obj(box), _obj(box, (0.05, 0.0, 0.0)))) == 0
 
 
 def test_candidate_triangles_keep_every_crossing_triangle():

@@ -31,14 +31,6 @@ def meshes_collide(a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
     return fcl.collide(a, b, fcl.CollisionRequest(num_max_contacts=1), fcl.CollisionResult()) > 0
 
 
-def mesh_contacts(a: fcl.CollisionObject, b: fcl.CollisionObject, max_contacts: int = 100) -> np.ndarray:
-    """Contact points (K,3) metres of two meshes (one per intersecting triangle pair, up to
-    ``max_contacts``); (0,3) when they do not collide."""
-    result = fcl.CollisionResult()
-    fcl.collide(a, b, fcl.CollisionRequest(num_max_contacts=max_contacts, enable_contact=True), result)
-    return np.array([c.pos for c in result.contacts], dtype=np.float64).reshape(-1, 3)
-
-
 def surface_candidate_triangles(vertices: np.ndarray, faces: np.ndarray, distance_lower_bound: np.ndarray) -> np.ndarray:
     """Ids of the faces that may cross a surface, given a lower bound on each vertex's
     distance to that surface.
