@@ -85,6 +85,49 @@ def cmd_data_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from pipeline.atomic import atomic_write_text
+    from pipeline.evaluation.inputs import read_hand_sequence, read_object_mesh, read_trajectory
+    from pipeline.evaluation.metrics import evaluate_sequence
+    from pipeline.hand.model_file import read_hand_model
+
+    pred_v, pred_j, pred_f = read_hand_sequence(args.pred)
+    gt_v, gt_j, gt_f = read_hand_sequence(args.gt, frames=len(pred_v), vertices=pred_v.shape[1])
+    rot, transl = read_trajectory(args.trajectory, len(pred_v))
+    mesh = read_object_mesh(args.object)
+    faces = pred_f if pred_f is not None else gt_f
+    if faces is None:
+        faces = read_hand_model(args.model).faces
+    if faces.max() >= pred_v.shape[1]:
+        raise DataFormatError(f"{args.pred}: hand faces index vertex {faces.max()}, the hand has {pred_v.shape[1]}")
+    if not args.iv_pitch > 0:
+        raise SystemExit(f"gears: error: --iv-pitch must be positive, got {args.iv_pitch}")
+    res = evaluate_sequence(pred_v, gt_v, pred_j, gt_j, faces, mesh, rot, transl, iv_pitch=args.iv_pitch)
+
+    def plain(value):
+        if isinstance(value, np.ndarray):
+            return [None if isinstance(x, float) and np.isnan(x) else x for x in value.tolist()]
+        return None if isinstance(value, float) and np.isnan(value) else value
+
+    out = {"pred": str(args.pred), "gt": str(args.gt), "object": str(args.object), "iv_pitch_m": args.iv_pitch}
+    out.update({k: plain(v) for k, v in res.items()})
+    atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
+    print(f"MPJPE {res['mpjpe_mm']:.2f} mm  PD {res['pd_mm']:.2f} mm  IV {res['iv_cm3']:.3f} cm3  "
+          f"C-IoU {res['ciou_pct']:.1f} %  ({res['frames']} frames) -> {args.json}")
+    return 0
+
+
+def cmd_bench_metrics(args: argparse.Namespace) -> int:
+    from pipeline.evaluation.bench import run_metric_benchmark
+
+    run_metric_benchmark(args.model, frames=args.frames, iv_pitch=args.iv_pitch)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gears", description="GEARS hand-object interaction synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -116,6 +159,23 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--hand", default="data/hand/open_hand_right.pkl")
     show.add_argument("--count", type=int, default=5, help="panels per row")
     show.set_defaults(func=cmd_data_show)
+
+    ev = sub.add_parser("evaluate", help="score a hand sequence against ground truth (MPJPE, PD, IV, C-IoU)")
+    ev.add_argument("--pred", required=True, help="npz: vertices (T,V,3), joints (T,21,3)[, faces (F,3)]")
+    ev.add_argument("--gt", required=True, help="npz like --pred: the ground truth")
+    ev.add_argument("--object", required=True, help="object mesh (metres, its own frame)")
+    ev.add_argument("--trajectory", required=True, help="npz: object_transl (T,3), object_orient (T,3) axis-angle")
+    ev.add_argument("--iv-pitch", type=float, default=0.005, help="IV voxel pitch (m)")
+    ev.add_argument("--model", default="data/hand/open_hand_right.pkl", help="hand model for the faces when the npz has none")
+    ev.add_argument("--json", required=True, help="output JSON")
+    ev.set_defaults(func=cmd_evaluate)
+
+    bench = sub.add_parser("bench", help="speed benchmarks").add_subparsers(dest="bench_command", required=True)
+    bm = bench.add_parser("metrics", help="ms per frame of the four metrics")
+    bm.add_argument("--model", default="data/hand/open_hand_right.pkl", help="MANO-format hand model")
+    bm.add_argument("--frames", type=int, default=40)
+    bm.add_argument("--iv-pitch", type=float, default=0.005)
+    bm.set_defaults(func=cmd_bench_metrics)
     return parser
 
 

@@ -1,0 +1,99 @@
+"""Speed of the metrics: ms per frame for each metric and all four together.
+
+The open hand (or any MANO-format model) in a closing grasp pose approaches a few
+library-like objects (sphere, box, cylinder, capsule at a few thousand vertices) over
+``frames`` frames: the first half away from the object, the rest touching and pressing
+up to 4 mm in, as in a grasping sequence.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+
+from pipeline.evaluation.metrics import (ObjectGeometry, contact_iou_pct, contact_maps, evaluate_sequence,
+                                         intersection_volume_cm3, mpjpe_mm, penetration_depth_mm, to_object_frame)
+from pipeline.geometry.rotations import axis_angle_to_matrix
+from pipeline.hand.layer import HandModel
+from pipeline.hand.model_file import read_hand_model
+
+
+def bench_objects() -> dict[str, trimesh.Trimesh]:
+    """Library-like test objects (metres, centred), 2-5k vertices each."""
+    box = trimesh.creation.box((0.06, 0.08, 0.05))
+    for _ in range(4):
+        box = box.subdivide()
+    return {"sphere": trimesh.creation.icosphere(4, 0.04),
+            "box": box,
+            "cylinder": trimesh.creation.cylinder(0.03, 0.12, sections=96).subdivide().subdivide(),
+            "capsule": trimesh.creation.capsule(0.1, 0.025, count=[48, 48])}
+
+
+def _approach(model: HandModel, obj: trimesh.Trimesh, frames: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (T,V,3), joints (T,21,3)) of the hand's palm moving onto the object's side."""
+    rng = np.random.default_rng(seed)
+    dtype = model.v_template.dtype
+    pose = model.hands_mean.double().numpy() * 0.8 + rng.normal(0, 0.03, 45)
+    with torch.no_grad():
+        rest = model(torch.zeros(1, 3, dtype=dtype), torch.as_tensor(pose, dtype=dtype)[None])
+    v0 = rest.vertices[0].double().numpy()
+    # palm (-y side of the open hand at rest) above the object's top (+y); set it down
+    palm = v0[np.argsort(v0[:, 1])[:50]].mean(0)
+    top = obj.vertices[:, 1].max()
+    gap = np.concatenate([np.linspace(0.05, 0.003, frames // 2), np.linspace(0.0, -0.004, frames - frames // 2)])
+    shift = np.stack([np.zeros(frames), top - (v0[:, 1].min()) + gap, np.zeros(frames)], 1)
+    shift[:, [0, 2]] = -palm[[0, 2]]
+    return v0[None] + shift[:, None], rest.joints[0].double().numpy()[None] + shift[:, None]
+
+
+def _ms(fn, frames: int, repeats: int) -> float:
+    fn()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    return (time.perf_counter() - start) / repeats / frames * 1e3
+
+
+def run_metric_benchmark(model_path: str | Path = "data/hand/open_hand_right.pkl", frames: int = 40,
+                         repeats: int = 3, iv_pitch: float = 0.005) -> dict[str, dict[str, float]]:
+    """Print and return ms/frame per object for ``mpjpe``, ``pd``, ``contacts`` (one hand's
+    contact map), ``ciou`` (both maps + IoU), ``iv`` and ``all`` (evaluate_sequence: all four,
+    prediction against ground truth)."""
+    torch.set_num_threads(1)
+    model = HandModel(read_hand_model(model_path), dtype=torch.float64)
+    faces = model.faces.numpy()
+    results = {}
+    print(f"metric speed, ms per frame ({frames} frames: half approaching, half touching/pressing; IV pitch {iv_pitch * 1e3:g} mm)")
+    for name, mesh in bench_objects().items():
+        pred_v, pred_j = _approach(model, mesh, frames, seed=0)
+        gt_v, gt_j = _approach(model, mesh, frames, seed=1)
+        zero = np.zeros((frames, 3))
+        rot = axis_angle_to_matrix(np.tile([0.0, 0.0, 0.3], (frames, 1)))  # a turned object: hands go to its frame
+        pred_w = np.einsum("tij,tvj->tvi", rot, pred_v)
+        gt_w = np.einsum("tij,tvj->tvi", rot, gt_v)
+        start = time.perf_counter()
+        obj = ObjectGeometry.from_mesh(mesh)
+        obj.voxel_occupancy(iv_pitch)
+        prep = (time.perf_counter() - start) * 1e3
+        local = to_object_frame(pred_w, rot, zero)
+        row = {
+            "mpjpe": _ms(lambda: mpjpe_mm(pred_j, gt_j), frames, repeats),
+            "pd": _ms(lambda: penetration_depth_mm(obj, local), frames, repeats),
+            "contacts": _ms(lambda: contact_maps(obj, local, faces), frames, repeats),
+            "ciou": _ms(lambda: contact_iou_pct(contact_maps(obj, local, faces),
+                                                contact_maps(obj, to_object_frame(gt_w, rot, zero), faces)), frames, repeats),
+            "iv": _ms(lambda: intersection_volume_cm3(obj, local, faces, iv_pitch), frames, repeats),
+            "all": _ms(lambda: evaluate_sequence(pred_w, gt_w, pred_j, gt_j, faces, obj, rot, zero, iv_pitch),
+                       frames, repeats),
+            "object_setup_ms": prep,
+        }
+        results[name] = row
+        print(f"  {name:9s} ({len(mesh.vertices)} verts): " + "  ".join(
+            f"{k} {v:.2f}" for k, v in row.items() if k != "object_setup_ms") + f"   (object setup {prep:.0f} ms, once)")
+    mean_all = float(np.mean([r["all"] for r in results.values()]))
+    print(f"  all four, mean over objects: {mean_all:.2f} ms/frame")
+    return results
