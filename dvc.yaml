@@ -72,3 +72,26 @@ stages:
     metrics:
       - metrics/static_grasps.json:
           cache: false
+  obman_seqs:
+    cmd: python -m stages.obman_seqs
+    deps:
+      - stages/obman_seqs.py
+      - data/static_grasps
+      - data/raw_mocap
+      - ${hand.model_path}
+      - pipeline/data/synth/obman_seqs.py
+      - pipeline/data/obman.py
+      - pipeline/data/grab.py
+      - pipeline/data/splits.py
+      - pipeline/evaluation
+      - pipeline/geometry
+      - pipeline/parallel.py
+      - pipeline/hand
+    params:
+      - obman_seqs
+      - hand.model_path
+    outs:
+      - data/obman_seqs
+    metrics:
+      - metrics/obman_seqs.json:
+          cache: false

@@ -44,3 +44,16 @@ static_grasps:
   left_fraction: 0.33
   workers: 2
   grid_pitch: 0.003
+
+obman_seqs:
+  seed: 0
+  frames: 60                # sequence length at 30 fps
+  pose_noise: 0.1           # rad: std of the noise on hands_mean for the source pose
+  rotation_noise_deg: 15.0  # deg: std of each axis-angle component perturbing the target rotation
+  iv_threshold_cm3: 2.0     # a sequence whose largest per-frame IV exceeds this is dropped
+  iv_pitch: 0.005           # IV voxel pitch (m)
+  workers: 2
+  source: synthetic         # synthetic (data/static_grasps) | obman (a real ObMan root)
+  root: data/static_grasps  # the ObMan-layout root
+  shapenet_root: null       # real ObMan: the ShapeNetCore.v2 folder
+  split: train
