@@ -38,6 +38,7 @@ def repo_copy(tmp_path, monkeypatch):
     params["objects"].update(source="primitives", sample_points=2048)
     params["raw_mocap"].update(objects=list(TINY_OBJECTS), sequences_per_train_object=1, subjects=2, workers=1)
     params["static_grasps"].update(grasps_per_object=1, workers=1)
+    params["obman_seqs"].update(workers=1)
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -60,7 +61,7 @@ def _set_param(repo_dir: Path, section: str, key: str, value) -> None:
 def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
-        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps"}
+        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "obman_seqs"}
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
@@ -71,9 +72,11 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert repo.status() == {}
         manifest = pd.read_parquet(repo_copy / "data/raw_mocap/manifest.parquet")
         assert set(manifest["object"]) == set(TINY_OBJECTS)
-        # a MoCap param re-runs raw_mocap only
+        seqs = pd.read_parquet(repo_copy / "data/obman_seqs/manifest.parquet")
+        assert len(seqs) > 0 and seqs["written"].any()
+        # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist travel)
         _set_param(repo_copy, "raw_mocap", "release_fraction", 0.0)
-        assert [s.addressing for s in repo.reproduce()] == ["raw_mocap"]
+        assert [s.addressing for s in repo.reproduce()] == ["raw_mocap", "obman_seqs"]
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()
