@@ -77,6 +77,7 @@ stages:
     deps:
       - stages/frames.py
       - data/raw_mocap
+      - data/obman_seqs
       - ${hand.model_path}
       - pipeline/data/frames.py
       - pipeline/data/frames_build.py
@@ -113,4 +114,28 @@ stages:
       - data/cube
     metrics:
       - metrics/cube.json:
+  obman_seqs:
+    cmd: python -m stages.obman_seqs
+    deps:
+      - stages/obman_seqs.py
+      - data/static_grasps
+      - data/raw_mocap
+      - ${hand.model_path}
+      - pipeline/data/synth/obman_seqs.py
+      - pipeline/data/obman.py
+      - pipeline/data/grab.py
+      - pipeline/data/splits.py
+      - pipeline/evaluation
+      - pipeline/geometry/object_field.py
+      - pipeline/geometry/rotations.py
+      - pipeline/parallel.py
+      - pipeline/atomic.py
+      - pipeline/hand
+    params:
+      - obman_seqs
+      - hand.model_path
+    outs:
+      - data/obman_seqs
+    metrics:
+      - metrics/obman_seqs.json:
           cache: false

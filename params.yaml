@@ -52,7 +52,7 @@ frames:
   require_contact: true    # a segment must contain a frame where this hand touches the object
   sides: [right, left]     # hands read from each file (left hands are mirrored to right)
   workers: 2
-  obman_roots: []          # GRAB-layout roots of sequences synthesized from static grasps
+  obman_roots: [data/obman_seqs]  # GRAB-layout roots of sequences synthesized from static grasps
 
 sensor:
   cube:
@@ -66,3 +66,15 @@ sensor:
   sphere:
     radius: 0.025          # m; 0 disables the joint-local features
     k: 300                 # points kept per joint (a random subset of those within the radius)
+obman_seqs:
+  seed: 0
+  frames: 60                # sequence length at 30 fps
+  pose_noise: 0.1           # rad: std of the noise on hands_mean for the source pose
+  rotation_noise_deg: 15.0  # deg: std of each axis-angle component perturbing the target rotation
+  iv_threshold_cm3: 2.0     # a sequence whose largest per-frame IV exceeds this is dropped
+  iv_pitch: 0.005           # IV voxel pitch (m)
+  workers: 2
+  source: synthetic         # synthetic (data/static_grasps) | obman (a real ObMan root)
+  root: data/static_grasps  # the ObMan-layout root
+  shapenet_root: null       # real ObMan: the ShapeNetCore.v2 folder
+  split: train

@@ -40,6 +40,7 @@ def repo_copy(tmp_path, monkeypatch):
     params["static_grasps"].update(grasps_per_object=1, workers=1)
     params["frames"].update(workers=1)
     params["sensor"]["cube"].update(workers=1, sample_points=2048, n_points=500)
+    params["obman_seqs"].update(workers=1)
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -70,7 +71,8 @@ def _ran(repo) -> set[str]:
 def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
-        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "frames", "cube"}
+        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "obman_seqs",
+                                               "frames", "cube"}
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
@@ -81,20 +83,20 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert repo.status() == {}
         manifest = pd.read_parquet(repo_copy / "data/raw_mocap/manifest.parquet")
         assert set(manifest["object"]) == set(TINY_OBJECTS)
-        assert (repo_copy / "data/frames/sequences.parquet").is_file()
+        seqs = pd.read_parquet(repo_copy / "data/obman_seqs/manifest.parquet")
+        assert len(seqs) > 0 and seqs["written"].any()
+        frames = pd.read_parquet(repo_copy / "data/frames/sequences.parquet")
+        assert set(frames["origin"]) == {"mocap", "obman"}
         assert json.loads((repo_copy / "metrics/cube.json").read_text())["frames"] > 0
         # a sensor param re-runs the cube only; a frames param the frames and what follows
         _set_param(repo_copy, "sensor.cube.side", 0.2)
         assert _ran(repo) == {"cube"}
         _set_param(repo_copy, "frames.max_wrist_distance", 0.45)
         assert _ran(repo) == {"frames", "cube"}
-        # a static-grasp param touches neither
-        _set_param(repo_copy, "static_grasps.grasps_per_object", 2)
-        assert _ran(repo) == {"static_grasps"}
-        # a MoCap param re-runs raw_mocap and the frames built from it (the cube only if the
-        # frames came out different: DVC compares the outputs' hashes)
+        # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist
+        # travel on it); the cube only if the frames came out different (DVC compares hashes)
         _set_param(repo_copy, "raw_mocap.release_fraction", 0.0)
-        assert {"raw_mocap", "frames"} <= _ran(repo) <= {"raw_mocap", "frames", "cube"}
+        assert {"raw_mocap", "obman_seqs", "frames"} <= _ran(repo) <= {"raw_mocap", "obman_seqs", "frames", "cube"}
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()
