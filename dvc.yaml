@@ -114,6 +114,7 @@ stages:
       - data/cube
     metrics:
       - metrics/cube.json:
+          cache: false
   obman_seqs:
     cmd: python -m stages.obman_seqs
     deps:
