@@ -19,6 +19,7 @@ Steps (the published preprocessing, DESIGN "Facts from the published GEARS code"
 
 from __future__ import annotations
 
+import dataclasses
 import zlib
 from dataclasses import dataclass
 
@@ -34,6 +35,7 @@ from pipeline.geometry.rotations import (axis_angle_to_matrix, matrix_to_axis_an
                                          matrix_to_rotation_6d, mirror_axis_angle, mirror_matrix,
                                          quaternion_slerp, quaternion_to_matrix)
 from pipeline.geometry.sensors import MIRROR, to_object_frame
+from pipeline.hand.joints import JointModel, posed_joints
 from pipeline.hand.layer import model_with_template
 from pipeline.hand.lbs import blend_shapes
 from pipeline.hand.model_file import HandModelData
@@ -75,6 +77,13 @@ def resample_record(record: SequenceRecord, fps: float) -> SequenceRecord:
         return matrix_to_axis_angle(rot(axis_angle_to_matrix(x.astype(np.float64))))
 
     nearest = np.minimum(np.rint(pos).astype(int), t_in - 1)
+    if not s.any():              # an integer ratio: the output frames are input frames
+        return dataclasses.replace(record, fps=float(fps), global_orient=record.global_orient[lo],
+                                   hand_pose=record.hand_pose[lo], transl=record.transl[lo],
+                                   object_rotation=record.object_rotation[lo],
+                                   object_translation=record.object_translation[lo],
+                                   contact=None if record.contact is None else record.contact[lo],
+                                   joints=None if record.joints is None else record.joints[lo])
     return SequenceRecord(
         name=record.name, source=record.source, side=record.side, fps=float(fps),
         global_orient=aa(record.global_orient),
@@ -107,17 +116,19 @@ def mirror_record(record: SequenceRecord) -> SequenceRecord:
 
 def hand_joints(model_data: HandModelData, record: SequenceRecord) -> np.ndarray:
     """(T,21,3) joints of a right-hand record (after :func:`mirror_record`), from the model
-    with the subject's template (or its betas), float64."""
+    with the subject's template (or its betas), float64; only the joints are posed
+    (:func:`pipeline.hand.joints.posed_joints`), not the mesh."""
     if record.side != "right":
         raise ValueError("hand_joints expects a right-hand record (mirror left hands first)")
     template = record.hand_template if record.hand_template is not None else model_data.v_template
-    model = model_with_template(model_data, template, side="right", dtype=torch.float64)
-    betas = None if record.betas is None or record.hand_template is not None else \
-        torch.as_tensor(np.broadcast_to(record.betas, (record.num_frames, 10)).copy())
+    model = JointModel.from_hand(model_with_template(model_data, template, side="right", dtype=torch.float64))
+    t = record.num_frames
+    betas = torch.zeros(1, 10, dtype=torch.float64)
+    if record.betas is not None and record.hand_template is None:
+        betas = torch.as_tensor(record.betas, dtype=torch.float64)[None]
+    full_pose = torch.as_tensor(np.concatenate([record.global_orient, record.hand_pose], 1))
     with torch.no_grad():
-        out = model(torch.as_tensor(record.global_orient), torch.as_tensor(record.hand_pose), betas,
-                    torch.as_tensor(record.transl))
-    return out.joints.numpy()
+        return posed_joints(model, betas, full_pose, torch.as_tensor(record.transl)).numpy().reshape(t, 21, 3)
 
 
 def trajectory_features(wrist_pos: np.ndarray, wrist_rot: np.ndarray, nearest_point: np.ndarray) -> np.ndarray:
@@ -227,6 +238,10 @@ def canonical_segments(record: SequenceRecord, model_data: HandModelData, surfac
     surface: closest-point queries on the object's mesh in its own (unmirrored) frame.
     """
     side = record.side
+    if params.require_contact and record.contact is not None:
+        own_ids = RIGHT_HAND_IDS if side == "right" else LEFT_HAND_IDS
+        if not np.isin(record.contact, own_ids).any():
+            return []            # this hand never touches the object: no segment can qualify
     rec = mirror_record(resample_record(record, params.fps))
     joints = hand_joints(model_data, rec)                                       # (T,21,3)
     if not np.isfinite(joints).all():
