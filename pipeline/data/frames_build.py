@@ -15,6 +15,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import trimesh
 
 from pipeline.atomic import atomic_dir
@@ -51,7 +52,7 @@ def _segments_of_file(ctx: _Context, job: tuple[Path, str]) -> list:
     path, origin = job
     model_data = read_hand_model(ctx.hand_model_path)
     out, surface = [], None
-    for side in ctx.params.sides:
+    for side in _sides_in_file(path, ctx.params.sides):
         try:
             record = read_grab_sequence(path, side)
             if surface is None:
@@ -63,6 +64,19 @@ def _segments_of_file(ctx: _Context, job: tuple[Path, str]) -> list:
                 raise
             log.warning("skipping %s", exc)
     return [out]
+
+
+def _sides_in_file(path: Path, sides: tuple[str, ...]) -> tuple[str, ...]:
+    """The requested hands the file has an entry for (GRAB files have both; sequences
+    synthesized from static grasps only the acting one). An unreadable file keeps them all,
+    so the reader reports it."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            keys = set(data.files)
+    except (OSError, ValueError):
+        return sides
+    present = tuple(s for s in sides if ("rhand" if s == "right" else "lhand") in keys)
+    return present or sides
 
 
 def _file_digest(path: Path) -> str:
