@@ -51,30 +51,58 @@ class FrameParams:
     sides: tuple[str, ...] = ("right", "left")
 
 
+def resample_weights(n_in: int, fps_in: float, fps_out: float, n_out: int | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where output frames at times k/fps_out fall among n_in input frames at fps_in.
+
+    n_out: output frames (default: those within the input's duration; later ones are held at
+    the last input frame). Returns lo, hi (n_out,) int input frames, s (n_out,) in [0, 1]
+    (output = x[lo] + s (x[hi] - x[lo])) and nearest (n_out,) int, the nearest input frame.
+    """
+    if n_out is None:
+        n_out = int(np.floor((n_in - 1) * fps_out / fps_in + 1e-9)) + 1
+    pos = np.arange(n_out) * fps_in / fps_out
+    lo = np.minimum(np.floor(pos + 1e-9).astype(int), n_in - 1)
+    hi = np.minimum(lo + 1, n_in - 1)
+    s = np.clip(pos - lo, 0.0, 1.0)
+    s[np.abs(s) < 1e-9] = 0.0
+    return lo, hi, s, np.minimum(np.rint(pos).astype(int), n_in - 1)
+
+
+def lerp_frames(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """x (T,...) linearly interpolated at (lo, hi, s) of :func:`resample_weights`."""
+    return x[lo] + (x[hi] - x[lo]) * s.reshape((-1,) + (1,) * (x.ndim - 1))
+
+
+def slerp_matrices(mats: np.ndarray, lo: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Rotations (T,...,3,3) interpolated by SLERP at (lo, hi, s) -> (len(lo),...,3,3) float64."""
+    q = matrix_to_quaternion(torch.as_tensor(mats, dtype=torch.float64))
+    w = torch.as_tensor(s, dtype=torch.float64).reshape((-1,) + (1,) * (q.dim() - 2))
+    return quaternion_to_matrix(quaternion_slerp(q[lo], q[hi], w)).numpy()
+
+
+def slerp_axis_angle(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Axis-angle rotations (T,...,3) interpolated by SLERP -> (len(lo),...,3) float64."""
+    return matrix_to_axis_angle(slerp_matrices(axis_angle_to_matrix(x.astype(np.float64)), lo, hi, s))
+
+
 def resample_record(record: SequenceRecord, fps: float) -> SequenceRecord:
     """The record at ``fps``: frames at times k/fps within the original duration."""
     if record.fps <= 0:
         raise DataFormatError(f"{record.name}: frame rate must be positive, got {record.fps}")
     t_in = record.num_frames
-    n_out = int(np.floor((t_in - 1) * fps / record.fps + 1e-9)) + 1
-    pos = np.arange(n_out) * record.fps / fps
-    lo = np.minimum(np.floor(pos + 1e-9).astype(int), t_in - 1)
-    hi = np.minimum(lo + 1, t_in - 1)
-    s = np.clip(pos - lo, 0.0, 1.0)
-    s[np.abs(s) < 1e-9] = 0.0
+    lo, hi, s, nearest = resample_weights(t_in, record.fps, fps)
+    n_out = len(lo)
 
     def lin(x):
-        return x[lo] + (x[hi] - x[lo]) * s.reshape((-1,) + (1,) * (x.ndim - 1))
+        return lerp_frames(x, lo, hi, s)
 
     def rot(mats):                                          # (T,...,3,3) -> resampled
-        q = matrix_to_quaternion(torch.as_tensor(mats, dtype=torch.float64))
-        w = torch.as_tensor(s, dtype=torch.float64).reshape((-1,) + (1,) * (q.dim() - 2))
-        return quaternion_to_matrix(quaternion_slerp(q[lo], q[hi], w)).numpy()
+        return slerp_matrices(mats, lo, hi, s)
 
     def aa(x):                                              # axis-angle (T,...,3)
-        return matrix_to_axis_angle(rot(axis_angle_to_matrix(x.astype(np.float64))))
+        return slerp_axis_angle(x, lo, hi, s)
 
-    nearest = np.minimum(np.rint(pos).astype(int), t_in - 1)
     return SequenceRecord(
         name=record.name, source=record.source, side=record.side, fps=float(fps),
         global_orient=aa(record.global_orient),
@@ -220,6 +248,16 @@ class SurfaceQuery:
         return c, np.linalg.norm(c - points, axis=1)
 
 
+def nearest_object_points(surface: SurfaceQuery, wrist_pos: np.ndarray, object_rot: np.ndarray,
+                          object_transl: np.ndarray, mirrored: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The object surface point nearest each frame's wrist, world (T,3), and its distance (T,) m.
+
+    wrist_pos (T,3) world; object_rot (T,3,3), object_transl (T,3): object pose (of the mesh
+    mirrored by x -> -x when ``mirrored``)."""
+    nearest_obj, dist = surface.closest(to_object_frame(wrist_pos, object_rot, object_transl), mirrored=mirrored)
+    return np.einsum("tij,tj->ti", object_rot, nearest_obj) + object_transl, dist
+
+
 def canonical_segments(record: SequenceRecord, model_data: HandModelData, surface: SurfaceQuery,
                        params: FrameParams) -> list[Segment]:
     """The interaction segments of one record (any side, any frame rate).
@@ -233,8 +271,8 @@ def canonical_segments(record: SequenceRecord, model_data: HandModelData, surfac
         raise DataFormatError(f"{record.name}: hand joints are not finite")
     wrist_pos = joints[:, 0]
     wrist_rot = axis_angle_to_matrix(rec.global_orient)
-    w_obj = to_object_frame(wrist_pos, rec.object_rotation, rec.object_translation)
-    nearest_obj, dist = surface.closest(w_obj, mirrored=side == "left")
+    nearest_world, dist = nearest_object_points(surface, wrist_pos, rec.object_rotation, rec.object_translation,
+                                                mirrored=side == "left")
     near = dist <= params.max_wrist_distance
     t = rec.num_frames
     own_touch = other_touch = None
@@ -245,7 +283,6 @@ def canonical_segments(record: SequenceRecord, model_data: HandModelData, surfac
         other_touch = np.isin(rec.contact, other_ids).any(1)
     segments = interaction_segments(near, np.zeros(t, bool) if other_touch is None else other_touch,
                                     own_touch, params.min_frames, params.require_contact)
-    nearest_world = np.einsum("tij,tj->ti", rec.object_rotation, nearest_obj) + rec.object_translation
     template = rec.hand_template
     if template is None:
         betas = torch.as_tensor(rec.betas if rec.betas is not None else np.zeros(10))[None]
