@@ -152,6 +152,35 @@ def cmd_bench_metrics(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_predict(args: argparse.Namespace) -> int:
+    import torch
+
+    from model.inference import inference_params, read_trajectory_file
+    from model.predict_io import load_predictor, write_prediction
+    from pipeline.evaluation.inputs import read_object_mesh
+    from pipeline.params import load_params
+
+    params = load_params(args.params) if args.params or Path("params.yaml").is_file() else {}
+    cfg = inference_params(params)
+    torch.set_num_threads(args.threads)
+    traj = read_trajectory_file(args.trajectory, args.side)
+    mesh = read_object_mesh(args.object)
+    predictor = load_predictor(args.model, args.hand, cfg)
+    pred = predictor.predict(traj, mesh, name=Path(args.object).stem)
+    path = write_prediction(pred, args.out, meshes=not args.no_meshes)
+    print(f"{traj.num_frames} frames ({traj.side} hand, {traj.fps:g} fps): fit error {pred.fit_error_mm:.2f} mm "
+          f"-> {path}" + ("" if args.no_meshes else f" and {Path(args.out) / 'meshes'}/hand_*.ply"))
+    return 0
+
+
+def cmd_bench_predict(args: argparse.Namespace) -> int:
+    from model.bench_predict import run_predict_bench
+
+    run_predict_bench(args.model, args.hand, args.frames_dir, threads=args.threads, repeats=args.repeats,
+                      frames=args.frames)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gears", description="GEARS hand-object interaction synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -194,6 +223,21 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", required=True, help="output JSON")
     ev.set_defaults(func=cmd_evaluate)
 
+    pr = sub.add_parser("predict", help="synthesize the hand for a wrist + object trajectory and a mesh")
+    pr.add_argument("--trajectory", required=True,
+                    help="npz: wrist_transl (T,3) wrist joint, wrist_orient (T,3) MANO global orient, "
+                         "object_transl (T,3), object_orient (T,3) axis-angle, fps")
+    pr.add_argument("--object", required=True, help="object mesh: ply, obj or stl, metres, its own frame")
+    pr.add_argument("--out", required=True, help="output directory (hands.npz, meshes/hand_*.ply)")
+    pr.add_argument("--side", choices=("right", "left"), default="right")
+    pr.add_argument("--model", default="models", help="directory holding init.pt and disp.pt")
+    pr.add_argument("--hand", default="data/hand/open_hand_right.pkl", help="MANO-format right-hand model")
+    pr.add_argument("--params", help="params.yaml with the sensor/predict/fit_mano settings "
+                                     "(default: ./params.yaml when present, else built-in defaults)")
+    pr.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a loaded machine)")
+    pr.add_argument("--no-meshes", action="store_true", help="write hands.npz only")
+    pr.set_defaults(func=cmd_predict)
+
     bench = sub.add_parser("bench", help="benchmarks that print figures").add_subparsers(dest="bench_command",
                                                                                         required=True)
     sensors = bench.add_parser("sensors", help="cube + sphere extraction vs the published way; cache size")
@@ -210,6 +254,14 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--frames", type=int, default=40)
     bm.add_argument("--iv-pitch", type=float, default=0.005)
     bm.set_defaults(func=cmd_bench_metrics)
+    bp = bench.add_parser("predict", help="seconds for a 30-frame window through the whole method, fit included")
+    bp.add_argument("--model", default="models", help="directory with init.pt and disp.pt (absent: untrained nets)")
+    bp.add_argument("--hand", default="data/hand/open_hand_right.pkl")
+    bp.add_argument("--frames-dir", default="data/frames", help="a test segment is taken from here when present")
+    bp.add_argument("--frames", type=int, default=30)
+    bp.add_argument("--threads", type=int, default=1)
+    bp.add_argument("--repeats", type=int, default=5)
+    bp.set_defaults(func=cmd_bench_predict)
     return parser
 
 
@@ -217,9 +269,24 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (HandModelFileError, UnsafePickleError, FileNotFoundError, DataFormatError, CacheError) as exc:
+    except Exception as exc:
+        if not isinstance(exc, _user_errors()):
+            raise
         print(f"gears: error: {exc}", file=sys.stderr)
         return 2
+
+
+def _user_errors() -> tuple[type[Exception], ...]:
+    """Errors about the user's inputs, printed on one line (exit 2). The model's error types
+    are imported only when torch is already loaded, so other commands start fast."""
+    errors: tuple[type[Exception], ...] = (HandModelFileError, UnsafePickleError, FileNotFoundError,
+                                           DataFormatError, CacheError)
+    if "torch" in sys.modules:
+        from model.fit_mano import FitInputError
+        from model.model_io import ModelFileError
+
+        errors += (ModelFileError, FitInputError)
+    return errors
 
 
 if __name__ == "__main__":

@@ -13,8 +13,11 @@ import trimesh
 from pipeline.data.records import DataFormatError
 from pipeline.geometry.rotations import axis_angle_to_matrix
 
+MESH_SUFFIXES = (".ply", ".obj", ".stl")
 
-def _load(path: Path) -> dict[str, np.ndarray]:
+
+def load_npz(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of an npz file (no pickles); DataFormatError naming the file otherwise."""
     if not path.is_file():
         raise DataFormatError(f"{path}: file not found")
     try:
@@ -24,7 +27,7 @@ def _load(path: Path) -> dict[str, np.ndarray]:
         raise DataFormatError(f"{path}: not a readable npz archive of plain arrays ({exc})") from None
 
 
-def _array(data: dict, key: str, path: Path, shape: tuple, dtype=np.float64) -> np.ndarray:
+def checked_array(data: dict, key: str, path: Path, shape: tuple, dtype=np.float64) -> np.ndarray:
     """data[key] checked against ``shape`` (None = any size) and for NaN."""
     if key not in data:
         raise DataFormatError(f"{path}: missing key '{key}'")
@@ -45,10 +48,10 @@ def read_hand_sequence(path: str | Path, frames: int | None = None,
     """(vertices (T,V,3), joints (T,21,3), faces (F,3) or None) from an npz; metres.
     ``frames`` / ``vertices``: the T and V it must have (None: any)."""
     path = Path(path)
-    data = _load(path)
-    verts = _array(data, "vertices", path, (frames, vertices, 3))
-    joints = _array(data, "joints", path, (verts.shape[0], 21, 3))
-    faces = _array(data, "faces", path, (None, 3), np.int64) if "faces" in data else None
+    data = load_npz(path)
+    verts = checked_array(data, "vertices", path, (frames, vertices, 3))
+    joints = checked_array(data, "joints", path, (verts.shape[0], 21, 3))
+    faces = checked_array(data, "faces", path, (None, 3), np.int64) if "faces" in data else None
     if faces is not None and (faces.min() < 0 or faces.max() >= verts.shape[1]):
         raise DataFormatError(f"{path}: 'faces' index vertices outside 0..{verts.shape[1] - 1}")
     return verts, joints, faces
@@ -58,16 +61,19 @@ def read_trajectory(path: str | Path, frames: int) -> tuple[np.ndarray, np.ndarr
     """Object poses (R (T,3,3), t (T,3)) from ``object_orient`` (T,3) axis-angle and
     ``object_transl`` (T,3) metres: object vertices at frame t are ``R_t v + t_t``."""
     path = Path(path)
-    data = _load(path)
-    orient = _array(data, "object_orient", path, (frames, 3))
-    transl = _array(data, "object_transl", path, (frames, 3))
+    data = load_npz(path)
+    orient = checked_array(data, "object_orient", path, (frames, 3))
+    transl = checked_array(data, "object_transl", path, (frames, 3))
     return axis_angle_to_matrix(orient), transl
 
 
 def read_object_mesh(path: str | Path) -> trimesh.Trimesh:
-    """The object mesh in its own frame (metres), vertex order as stored (contact maps are
-    per stored vertex)."""
+    """The object mesh in its own frame (metres; ply, obj or stl), vertex order as stored
+    (contact maps are per stored vertex)."""
     path = Path(path)
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise DataFormatError(f"{path}: unknown mesh format '{path.suffix}' (expected "
+                              f"{', '.join(s[1:] for s in MESH_SUFFIXES)})")
     if not path.is_file():
         raise DataFormatError(f"{path}: mesh file not found")
     try:

@@ -1,0 +1,209 @@
+"""The method over the caches' segments (the ``predict`` and ``fit_mano`` stages) and the
+Parquet files they write.
+
+``predict_split`` runs the networks on every segment of a split with the cube input read
+from the cube cache (exactly what the initializer was trained on) and the sphere sensed on
+the fly at the initialized joints (:meth:`model.inference.GearsPredictor.network_joints`).
+``fit_split`` fits MANO to each variant's joints and adds the trivial baseline (the mean
+training pose at the given wrist, :func:`model.inference.mean_pose_parameters`).
+
+Files (``gears.schema`` tagged, one row group per (variant, segment), rows in frame order;
+all positions in the frames cache's canonical right-hand world, metres):
+
+- predictions ``{split}.parquet``: variant (``full`` | ``init_only``), sequence, frame,
+  joints (63).
+- fits ``{split}.parquet``: variant (``full`` | ``init_only`` | ``baseline``), sequence,
+  frame, global_orient (3), hand_pose (45), transl (3), betas (10, the segment's, repeated),
+  joints (63, the fitted hand's). Vertices are not stored (2292 x 3 floats a frame would be
+  ~27 KB): :func:`fitted_hand` rebuilds them exactly from the parameters.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from tqdm import tqdm
+
+from model.inference import FitParams, GearsPredictor, Scene, fit_hand, mean_pose_parameters, to_world
+from pipeline.data.feature_cache import (CacheError, check_schema, column_array, fixed_list, read_object_samples,
+                                         read_row_group, read_sequences, write_row_groups)
+from pipeline.geometry.sensors import MIRROR, ObjectPoints, points_in_frame
+from pipeline.hand.layer import HandModel
+
+log = logging.getLogger(__name__)
+NETWORK_VARIANTS = ("full", "init_only")
+VARIANTS = ("full", "init_only", "baseline")
+FRAME_COLS = ["sequence", "traj", "joints_local", "wrist_pos", "wrist_rot", "object_rot", "object_transl",
+              "global_orient", "hand_pose", "transl"]
+
+
+@dataclass
+class SegmentData:
+    """One cached segment (T frames): scene (canonical world), traj (T,252), joints (T,21,3)
+    ground truth in the wrist frame, global_orient (T,3), hand_pose (T,45), transl (T,3) the
+    right-hand ground-truth MANO params, cube (T,N,6) + cube_valid (T,) or None."""
+
+    name: str
+    scene: Scene
+    traj: np.ndarray
+    joints_local: np.ndarray
+    global_orient: np.ndarray
+    hand_pose: np.ndarray
+    transl: np.ndarray
+    cube: np.ndarray | None
+    cube_valid: np.ndarray | None
+
+
+def read_segment(frames_dir: Path, seq: pd.Series, cube_dir: Path | None = None,
+                 samples: tuple[np.ndarray, np.ndarray] | None = None, cube_points: int | None = None) -> SegmentData:
+    """A row of ``sequences.parquet`` read from the frames cache, with its cube input rebuilt
+    from the cube cache when ``cube_dir`` is given (``samples``: the object's unmirrored
+    (points, normals); ``cube_points``: the first n stored points, as the training windows)."""
+    file, rg = seq["file"], int(seq["row_group"])
+    t = read_row_group(frames_dir / file, rg, FRAME_COLS)
+    n = len(t)
+    if t.column("sequence")[0].as_py() != seq["sequence"]:
+        raise CacheError(f"{frames_dir / file}: row group {rg} is not segment {seq['sequence']}")
+    col = {c: column_array(t, c, np.float64) for c in FRAME_COLS[1:]}
+    scene = Scene(col["wrist_pos"], col["wrist_rot"].reshape(n, 3, 3), col["object_rot"].reshape(n, 3, 3),
+                  col["object_transl"])
+    cube = valid = None
+    if cube_dir is not None:
+        c = read_row_group(cube_dir / file, rg, ["sequence", "cube_idx", "cube_valid"])
+        if len(c) != n or c.column("sequence")[0].as_py() != seq["sequence"]:
+            raise CacheError(f"{cube_dir / file}: row group {rg} does not match the frames (rerun the cube stage)")
+        idx = column_array(c, "cube_idx", np.int64)[:, :cube_points]
+        valid = c.column("cube_valid").to_numpy(zero_copy_only=False)
+        pts, nrm = (x.astype(np.float32) for x in samples)
+        if bool(seq["mirrored"]):
+            pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
+        cube = points_in_frame(pts, nrm, np.where(valid[:, None], idx, -1), scene.object_rot, scene.object_transl,
+                               scene.wrist_rot, scene.wrist_pos).astype(np.float32)
+    return SegmentData(str(seq["sequence"]), scene, col["traj"].astype(np.float32), col["joints_local"].reshape(n, 21, 3),
+                       col["global_orient"], col["hand_pose"], col["transl"], cube, valid)
+
+
+def split_sequences(frames_dir: Path, split: str) -> pd.DataFrame:
+    """The segments of ``split`` in name order (empty frame when it has none)."""
+    seqs = read_sequences(frames_dir)
+    return seqs[seqs["split"] == split].sort_values("sequence").reset_index(drop=True)
+
+
+def _rows(variant: str, name: str, values: dict[str, np.ndarray]) -> pa.Table:
+    t = len(next(iter(values.values())))
+    cols = {"variant": pa.array([variant] * t), "sequence": pa.array([name] * t),
+            "frame": pa.array(np.arange(t, dtype=np.int32))}
+    cols.update({k: fixed_list(v.reshape(t, -1)) for k, v in values.items()})
+    return pa.table(cols)
+
+
+def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: str | Path, split: str,
+                  out_path: str | Path, cube_points: int | None) -> pd.DataFrame:
+    """Network joints (full and init_only, world) for every segment of ``split`` written to
+    ``out_path``; returns per-segment rows (sequence, object, frames, mpjpe_mm per variant:
+    the network joints against the ground truth, wrist frame)."""
+    frames_dir, cube_dir = Path(frames_dir), Path(cube_dir)
+    seqs = split_sequences(frames_dir, split)
+    if seqs.empty:
+        raise CacheError(f"{frames_dir}: no segments in split {split!r}")
+    samples = read_object_samples(cube_dir / "objects.parquet")
+    views: dict[tuple[str, bool], ObjectPoints] = {}
+    tables, stats = [], []
+    for _, seq in tqdm(list(seqs.iterrows()), desc=f"predict {split}", unit="segment"):
+        obj_name, mirrored = str(seq["object"]), bool(seq["mirrored"])
+        if obj_name not in samples:
+            raise CacheError(f"{cube_dir / 'objects.parquet'}: no sample of object {obj_name!r} (rerun the cube stage)")
+        if (obj_name, mirrored) not in views:
+            base = ObjectPoints(*samples[obj_name])
+            views[(obj_name, mirrored)] = base.mirrored() if mirrored else base
+        seg = read_segment(frames_dir, seq, cube_dir, samples[obj_name], cube_points)
+        joints = predictor.network_joints(views[(obj_name, mirrored)], seg.scene, seg.traj, seg.name,
+                                          cube=(seg.cube, seg.cube_valid))
+        row = {"sequence": seg.name, "object": obj_name, "frames": len(seg.traj)}
+        for variant, local in (("full", joints.full), ("init_only", joints.init)):
+            tables.append(_rows(variant, seg.name, {"joints": to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))
+            row[f"{variant}_mpjpe_mm"] = float(np.linalg.norm(local - seg.joints_local, axis=-1).mean() * 1e3)
+        stats.append(row)
+    write_row_groups(Path(out_path), tables, "predictions")
+    return pd.DataFrame(stats)
+
+
+def read_variant_table(path: str | Path, kind: str) -> pd.DataFrame:
+    """One row per (variant, sequence) of a predictions or fits file: the arrays of every
+    column stacked per segment (T, width), frames in order."""
+    path = Path(path)
+    check_schema(path, kind)
+    table = pq.read_table(path)
+    names = [f.name for f in table.schema if f.name not in ("variant", "sequence", "frame")]
+    arrays = {n: column_array(table, n, np.float64) for n in names}
+    variant = table.column("variant").to_numpy(zero_copy_only=False)
+    sequence = table.column("sequence").to_numpy(zero_copy_only=False)
+    key = pd.DataFrame({"variant": variant, "sequence": sequence})
+    rows = []
+    for (v, s), idx in key.groupby(["variant", "sequence"], sort=True).indices.items():
+        rows.append({"variant": v, "sequence": s, **{n: a[idx] for n, a in arrays.items()}})
+    return pd.DataFrame(rows)
+
+
+def mean_train_pose(frames_dir: str | Path) -> np.ndarray:
+    """The mean ``hand_pose`` (45,) over every train frame of the frames cache (axis-angle, rad)."""
+    frames_dir = Path(frames_dir)
+    seqs = read_sequences(frames_dir)
+    total, count = np.zeros(45), 0
+    for file in sorted(seqs.loc[seqs["split"] == "train", "file"].unique()):
+        check_schema(frames_dir / file, "frames")
+        pose = column_array(pq.read_table(frames_dir / file, columns=["hand_pose"]), "hand_pose", np.float64)
+        total += pose.sum(0)
+        count += len(pose)
+    if count == 0:
+        raise CacheError(f"{frames_dir}: no train frames for the mean pose")
+    return total / count
+
+
+def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | Path, split: str,
+              mean_pose: np.ndarray, out_path: str | Path, fit_params: FitParams = FitParams()) -> pd.DataFrame:
+    """MANO fits (right ``hand``) of each network variant's joints, plus the baseline (placed,
+    not fitted), for every segment of ``split`` written to ``out_path``; returns rows of the
+    fitted variants (variant, sequence, frames, fit_error_mm)."""
+    frames_dir = Path(frames_dir)
+    preds = read_variant_table(predictions_path, "predictions").set_index(["variant", "sequence"])
+    seqs = split_sequences(frames_dir, split)
+    dtype = hand.v_template.dtype
+    tables, stats = [], []
+    for _, seq in tqdm(list(seqs.iterrows()), desc=f"fit_mano {split}", unit="segment"):
+        seg = read_segment(frames_dir, seq)
+        n = len(seg.traj)
+        for variant in NETWORK_VARIANTS:
+            if (variant, seg.name) not in preds.index:
+                raise CacheError(f"{predictions_path}: no {variant} prediction for {seg.name} (rerun predict)")
+            target = preds.loc[(variant, seg.name), "joints"].reshape(n, 21, 3)
+            fit = fit_hand(hand, target, fit_params)
+            tables.append(_rows(variant, seg.name, {
+                "global_orient": fit.global_orient.numpy(), "hand_pose": fit.hand_pose.numpy(),
+                "transl": fit.transl.numpy(), "betas": np.broadcast_to(fit.betas.numpy(), (n, fit.betas.shape[0])),
+                "joints": fit.joints.numpy()}))
+            stats.append({"variant": variant, "sequence": seg.name, "frames": n, "fit_error_mm": fit.joint_error_mm})
+        orient, pose, betas, transl = mean_pose_parameters(hand, mean_pose, seg.scene.wrist_pos, seg.global_orient)
+        with torch.no_grad():
+            joints = hand(*(torch.as_tensor(x, dtype=dtype) for x in (orient, pose, np.broadcast_to(betas, (n, len(betas))),
+                                                                       transl))).joints.numpy()
+        tables.append(_rows("baseline", seg.name, {"global_orient": orient, "hand_pose": pose, "transl": transl,
+                                                   "betas": np.broadcast_to(betas, (n, len(betas))), "joints": joints}))
+    write_row_groups(Path(out_path), tables, "fits")
+    return pd.DataFrame(stats)
+
+
+def fitted_hand(hand: HandModel, row: pd.Series) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (T,V,3) and joints (T,21,3) float64 of one fits row (a :func:`read_variant_table`
+    row of a fits file), posed with ``hand``."""
+    dtype = hand.v_template.dtype
+    with torch.no_grad():
+        out = hand(*(torch.as_tensor(row[k], dtype=dtype) for k in ("global_orient", "hand_pose", "betas", "transl")))
+    return out.vertices.double().numpy(), out.joints.double().numpy()

@@ -1,0 +1,147 @@
+"""Scoring the fitted hands of a split against the ground truth (the ``evaluate`` stage).
+
+Each segment is scored in the frames cache's canonical right-hand world: the ground truth is
+the hand model with the segment's ``hand_template`` posed by the frames' MANO parameters,
+the prediction is the fitted hand (:func:`model.predictions.fitted_hand`), the object is its
+mesh from ``frames/objects`` (mirrored in its own frame, with the winding flipped, for a
+mirrored segment) at the frames' poses. Metrics: :func:`pipeline.evaluation.metrics.evaluate_sequence`.
+
+Aggregates are over frames (every frame of every segment counts once): MPJPE, PD and IV
+are frame means; C-IoU the mean over the frames where either contact map has a contact.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+import trimesh
+from tqdm import tqdm
+
+from model.predictions import VARIANTS, fitted_hand, read_segment, read_variant_table, split_sequences
+from pipeline.data.feature_cache import CacheError
+from pipeline.evaluation.metrics import IV_PITCH, ObjectGeometry, evaluate_sequence
+from pipeline.geometry.sensors import MIRROR
+from pipeline.hand.layer import HandModel, model_with_template
+from pipeline.hand.model_file import HandModelData
+from pipeline.hand.render import render_meshes
+
+METRIC_KEYS = ("mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct")
+_SKIN = np.array([0.90, 0.72, 0.60])
+_OBJECT_COLOUR = np.array([0.55, 0.65, 0.80])
+
+
+def segment_object_mesh(frames_dir: Path, name: str, mirrored: bool) -> trimesh.Trimesh:
+    """The object's mesh in its own frame as the segment sees it (mirrored: x -> -x and the
+    face winding flipped, so the normals still point out)."""
+    path = Path(frames_dir) / "objects" / f"{name}.ply"
+    if not path.is_file():
+        raise CacheError(f"{path}: object mesh not found (rerun the frames stage)")
+    mesh = trimesh.load(path, process=False, force="mesh")
+    if not mirrored:
+        return mesh
+    return trimesh.Trimesh(np.asarray(mesh.vertices) * MIRROR, np.asarray(mesh.faces)[:, ::-1], process=False)
+
+
+def ground_truth_hand(hand_data: HandModelData, template: np.ndarray, global_orient: np.ndarray,
+                      hand_pose: np.ndarray, transl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ground-truth right hand: the model with the subject's template (V*3 or (V,3))
+    posed by global_orient (T,3), hand_pose (T,45), transl (T,3) -> vertices (T,V,3),
+    joints (T,21,3) float64, metres."""
+    model = model_with_template(hand_data, np.asarray(template, np.float64).reshape(-1, 3), side="right")
+    with torch.no_grad():
+        out = model(*(torch.as_tensor(x, dtype=torch.float64) for x in (global_orient, hand_pose)),
+                    None, torch.as_tensor(transl, dtype=torch.float64))
+    return out.vertices.numpy(), out.joints.numpy()
+
+
+def score_split(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path, split: str = "test",
+                iv_pitch: float = IV_PITCH, variants: tuple[str, ...] = VARIANTS) -> pd.DataFrame:
+    """Per (variant, segment): object, frames and the per-frame metric arrays
+    (``<metric>_per_frame``) of :func:`evaluate_sequence`, plus the segment means."""
+    frames_dir = Path(frames_dir)
+    fits = read_variant_table(fits_path, "fits").set_index(["variant", "sequence"])
+    hand = HandModel(hand_data, dtype=torch.float64)
+    faces = hand_data.faces
+    objects: dict[tuple[str, bool], ObjectGeometry] = {}
+    rows = []
+    for _, seq in tqdm(list(split_sequences(frames_dir, split).iterrows()), desc=f"evaluate {split}", unit="segment"):
+        seg = read_segment(frames_dir, seq)
+        key = (str(seq["object"]), bool(seq["mirrored"]))
+        if key not in objects:
+            objects[key] = ObjectGeometry.from_mesh(segment_object_mesh(frames_dir, *key))
+        gt_v, gt_j = ground_truth_hand(hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose, seg.transl)
+        for variant in variants:
+            if (variant, seg.name) not in fits.index:
+                raise CacheError(f"{fits_path}: no {variant} fit for {seg.name} (rerun fit_mano)")
+            pred_v, pred_j = fitted_hand(hand, fits.loc[(variant, seg.name)])
+            res = evaluate_sequence(pred_v, gt_v, pred_j, gt_j, faces, objects[key], seg.scene.object_rot,
+                                    seg.scene.object_transl, iv_pitch=iv_pitch)
+            rows.append({"variant": variant, "sequence": seg.name, "object": key[0], "frames": res["frames"],
+                         **{k: res[k] for k in METRIC_KEYS},
+                         **{f"{k}_per_frame": res[f"{k}_per_frame"] for k in METRIC_KEYS}})
+    return pd.DataFrame(rows)
+
+
+def _plain(x: float) -> float | None:
+    return None if not np.isfinite(x) else round(float(x), 4)
+
+
+def pooled_metrics(rows: pd.DataFrame) -> dict:
+    """Frame-pooled metrics of score rows: mean over all frames (C-IoU: over the frames with a
+    contact); None where undefined (no frames, or no contact anywhere)."""
+    out = {}
+    for k in METRIC_KEYS:
+        values = np.concatenate([np.asarray(v, np.float64) for v in rows[f"{k}_per_frame"]]) if len(rows) else np.zeros(0)
+        values = values[np.isfinite(values)]
+        out[k] = _plain(values.mean()) if len(values) else None
+    return out
+
+
+def summary(scores: pd.DataFrame) -> dict:
+    """The ``metrics/eval.json`` layout: per variant the pooled metrics, then ``per_object``
+    {object: {variant: metrics}}, ``frames`` and ``sequences`` (counted once)."""
+    variants = [v for v in VARIANTS if v in set(scores["variant"])]
+    out: dict = {v: pooled_metrics(scores[scores["variant"] == v]) for v in variants}
+    out["per_object"] = {obj: {v: pooled_metrics(g[g["variant"] == v]) for v in variants}
+                         for obj, g in sorted(scores.groupby("object"), key=lambda kv: kv[0])}
+    first = scores[scores["variant"] == variants[0]]
+    out["frames"] = int(first["frames"].sum())
+    out["sequences"] = int(len(first))
+    return out
+
+
+def render_sequences(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path, out_dir: str | Path,
+                     split: str = "test", sequences: int = 3, frames: int = 2,
+                     variants: tuple[str, ...] = VARIANTS) -> list[Path]:
+    """PNG renders of ground truth beside each variant with the object, for the first
+    ``sequences`` segments of distinct objects, at ``frames`` evenly spaced frames each ->
+    ``out_dir/{sequence}_{frame}.png`` (sequence name with '/' -> '_'); returns the paths."""
+    frames_dir, out_dir = Path(frames_dir), Path(out_dir)
+    fits = read_variant_table(fits_path, "fits").set_index(["variant", "sequence"])
+    hand = HandModel(hand_data, dtype=torch.float64)
+    seqs = split_sequences(frames_dir, split).drop_duplicates("object").head(sequences)
+    paths = []
+    for _, seq in seqs.iterrows():
+        seg = read_segment(frames_dir, seq)
+        mesh = segment_object_mesh(frames_dir, str(seq["object"]), bool(seq["mirrored"]))
+        gt_v, _ = ground_truth_hand(hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose, seg.transl)
+        hands = {"ground truth": gt_v}
+        for v in variants:
+            hands[v] = fitted_hand(hand, fits.loc[(v, seg.name)])[0]
+        n = len(gt_v)
+        for f in sorted({int(round((i + 1) * (n - 1) / (frames + 1))) for i in range(frames)}):
+            obj_v = np.asarray(mesh.vertices) @ seg.scene.object_rot[f].T + seg.scene.object_transl[f]
+            panels = [_hand_and_object(title, v[f], hand_data.faces, obj_v, np.asarray(mesh.faces))
+                      for title, v in hands.items()]
+            path = out_dir / f"{seg.name.replace('/', '_')}_{f:04d}.png"
+            paths.append(render_meshes(panels, path))
+    return paths
+
+
+def _hand_and_object(title: str, hand_v: np.ndarray, hand_f: np.ndarray, obj_v: np.ndarray, obj_f: np.ndarray):
+    """A render panel of one hand (skin) and the object (blue-grey) as a single mesh."""
+    colours = np.concatenate([np.tile(_SKIN, (len(hand_f), 1)), np.tile(_OBJECT_COLOUR, (len(obj_f), 1))])
+    return (title, np.concatenate([hand_v, obj_v]), np.concatenate([hand_f, obj_f + len(hand_v)]), colours)
