@@ -139,3 +139,72 @@ stages:
     metrics:
       - metrics/obman_seqs.json:
           cache: false
+  predict:
+    cmd: python -m stages.predict
+    deps:
+      - stages/predict.py
+      - models/init.pt
+      - models/disp.pt
+      - data/frames
+      - data/cube
+      - ${hand.model_path}
+      - model/inference.py
+      - model/predictions.py
+      - model/init_net.py
+      - model/disp_net.py
+      - model/pointnet.py
+      - model/model_io.py
+      - pipeline/data/frames.py
+      - pipeline/data/sensor_cache.py
+      - pipeline/data/feature_cache.py
+      - pipeline/geometry/sensors.py
+      - pipeline/hand
+    params:
+      - hand.model_path
+      - frames.fps
+      - sensor.cube
+      - sensor.sphere
+      - predict
+    outs:
+      - data/predictions
+    metrics:
+      - metrics/predict.json:
+          cache: false
+  fit_mano:
+    cmd: python -m stages.fit_mano
+    deps:
+      - stages/fit_mano.py
+      - data/predictions
+      - data/frames
+      - ${hand.model_path}
+      - model/fit_mano.py
+      - model/predictions.py
+      - model/inference.py
+      - pipeline/hand
+    params:
+      - hand.model_path
+      - fit_mano
+    outs:
+      - data/fits
+    metrics:
+      - metrics/fit_mano.json:
+          cache: false
+  evaluate:
+    cmd: python -m stages.evaluate
+    deps:
+      - stages/evaluate.py
+      - data/fits
+      - data/frames
+      - ${hand.model_path}
+      - model/scoring.py
+      - model/predictions.py
+      - pipeline/evaluation
+      - pipeline/hand
+    params:
+      - hand.model_path
+      - evaluate
+    outs:
+      - plots/predict
+    metrics:
+      - metrics/eval.json:
+          cache: false

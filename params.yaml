@@ -78,3 +78,30 @@ obman_seqs:
   root: data/static_grasps  # the ObMan-layout root
   shapenet_root: null       # real ObMan: the ShapeNetCore.v2 folder
   split: train
+
+# Inference on the held-out splits (stages predict -> fit_mano -> evaluate; also `gears predict`).
+# The sensor settings come from frames.fps and sensor.cube / sensor.sphere, as in training.
+predict:
+  splits: [test, val]
+  cube_points: 256          # points fed to the initializer: must equal train_init.cube_points
+  window: 30                # displacement-network window (frames) and stride; overlaps are averaged
+  stride: 15
+  refine_iterations: 0      # >0: re-sense at the refined joints and run the displacement net again
+  seed: 0                   # sphere-sensor sampling
+  chunk_frames: 512
+  threads: 1                # torch threads (1 is fastest on this loaded 2-core machine)
+
+fit_mano:
+  iterations: 5             # L-BFGS outer steps (each up to 10 inner iterations)
+  betas: 0.01               # regularizer weights (energy in mm^2; see model/fit_mano.py)
+  pose: 0.01
+  smooth: 0.1
+  accel: 0.01
+  threads: 1
+
+evaluate:
+  split: test               # unseen objects
+  iv_pitch: 0.005           # m
+  render_sequences: 3       # test segments (distinct objects) drawn under plots/predict/
+  render_frames: 2
+  threads: 1

@@ -192,7 +192,7 @@ def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | P
             stats.append({"variant": variant, "sequence": seg.name, "frames": n, "fit_error_mm": fit.joint_error_mm})
         orient, pose, betas, transl = mean_pose_parameters(hand, mean_pose, seg.scene.wrist_pos, seg.global_orient)
         with torch.no_grad():
-            joints = hand(*(torch.as_tensor(x, dtype=dtype) for x in (orient, pose, np.broadcast_to(betas, (n, len(betas))),
+            joints = hand(*(torch.as_tensor(x, dtype=dtype) for x in (orient, pose, np.tile(betas, (n, 1)),
                                                                        transl))).joints.numpy()
         tables.append(_rows("baseline", seg.name, {"global_orient": orient, "hand_pose": pose, "transl": transl,
                                                    "betas": np.broadcast_to(betas, (n, len(betas))), "joints": joints}))

@@ -1,0 +1,128 @@
+"""The predict -> fit_mano -> evaluate stages on tiny caches (one object relabelled as the
+test split) with saved known-output networks."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import yaml
+
+from model.model_io import save_model
+from model.predictions import read_variant_table, read_segment, split_sequences
+from model.scoring import ground_truth_hand
+from pipeline.data.frames import FrameParams
+from pipeline.data.frames_build import build_frames
+from pipeline.data.sensor_cache import CubeParams, build_cube
+from pipeline.hand.layer import HandModel
+from pipeline.hand.model_file import read_hand_model
+from tests.oracle_models import oracle_init_net, zero_disp_net
+
+TEST_OBJECT = "box_flat"
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
+    root = tmp_path_factory.mktemp("project")
+    data = root / "data"
+    build_frames({str(tiny_mocap): "mocap"}, open_hand_path, data / "frames", FrameParams(), workers=1)
+    seqs = pd.read_parquet(data / "frames" / "sequences.parquet")
+    seqs.loc[seqs["object"] == TEST_OBJECT, "split"] = "test"          # a held-out object for the test
+    seqs.to_parquet(data / "frames" / "sequences.parquet", index=False)
+    build_cube(data / "frames", data / "cube", CubeParams(center=(-0.08, -0.01, 0.02), n_points=300, sample_points=2048, workers=1))
+    hand = HandModel(open_hand)
+    local = (zero_disp_net(hand).template_joints.numpy() * 0.95)          # a slightly smaller flat hand
+    save_model(oracle_init_net(local), root / "models" / "init.pt")
+    save_model(zero_disp_net(hand), root / "models" / "disp.pt")
+    params = {"hand": {"model_path": str(open_hand_path)},
+              "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
+              "predict": {"splits": ["test"], "cube_points": 64},
+              "fit_mano": {"iterations": 2},
+              "evaluate": {"split": "test", "render_sequences": 1, "render_frames": 1}}
+    (root / "params.yaml").write_text(yaml.safe_dump(params))
+    return root, local
+
+
+@pytest.fixture(scope="module")
+def ran(project):
+    root, local = project
+    import os
+
+    from stages import evaluate, fit_mano, predict
+
+    cwd, threads = os.getcwd(), torch.get_num_threads()
+    os.chdir(root)
+    torch.set_num_threads(1)
+    try:
+        for stage in (predict, fit_mano, evaluate):
+            assert stage.main() == 0
+    finally:
+        os.chdir(cwd)
+        torch.set_num_threads(threads)
+    return root, local
+
+
+def test_predictions_are_the_networks_joints_in_the_world(ran, open_hand):
+    root, local = ran
+    frames = root / "data" / "frames"
+    preds = read_variant_table(root / "data" / "predictions" / "test.parquet", "predictions")
+    seqs = split_sequences(frames, "test")
+    assert len(seqs) >= 1 and set(preds["variant"]) == {"full", "init_only"}
+    assert sorted(preds["sequence"].unique()) == sorted(seqs["sequence"])
+    metrics = json.loads((root / "metrics" / "predict.json").read_text())
+    errors = []
+    for _, seq in seqs.iterrows():
+        seg = read_segment(frames, seq)
+        expected = np.einsum("tij,kj->tki", seg.scene.wrist_rot, local) + seg.scene.wrist_pos[:, None]
+        for variant in ("full", "init_only"):   # the displacement network adds exactly 0
+            got = preds.set_index(["variant", "sequence"]).loc[(variant, seg.name), "joints"].reshape(-1, 21, 3)
+            np.testing.assert_allclose(got, expected, atol=2e-6)
+        errors.append(np.linalg.norm(local - seg.joints_local, axis=-1).mean(1))
+    assert metrics["test"]["network_mpjpe_mm"]["full"] == pytest.approx(np.concatenate(errors).mean() * 1e3, abs=2e-3)
+
+
+def test_fits_and_baseline(ran, open_hand):
+    root, _ = ran
+    frames = root / "data" / "frames"
+    fits = read_variant_table(root / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])
+    seqs = read_variant_table(root / "data" / "predictions" / "test.parquet", "predictions")
+    train = [read_segment(frames, s).hand_pose for _, s in pd.read_parquet(frames / "sequences.parquet").iterrows()
+             if s["split"] == "train"]
+    mean_pose = np.concatenate(train).mean(0)
+    for _, seq in split_sequences(frames, "test").iterrows():
+        seg = read_segment(frames, seq)
+        base = fits.loc[("baseline", seg.name)]
+        np.testing.assert_allclose(base["joints"].reshape(-1, 21, 3)[:, 0], seg.scene.wrist_pos, atol=2e-6)
+        np.testing.assert_allclose(base["hand_pose"], np.tile(mean_pose, (len(seg.traj), 1)), atol=1e-6)
+        np.testing.assert_allclose(base["global_orient"], seg.global_orient, atol=1e-6)
+        # the full fit follows its target joints
+        target = seqs.set_index(["variant", "sequence"]).loc[("full", seg.name), "joints"]
+        fit_err = np.linalg.norm((fits.loc[("full", seg.name), "joints"] - target).reshape(-1, 21, 3), axis=-1)
+        assert fit_err.mean() < 3e-3, fit_err.mean()
+    assert len(seqs) == 2 * len(split_sequences(frames, "test"))
+
+
+def test_eval_json_layout_and_known_values(ran, open_hand):
+    root, _ = ran
+    frames = root / "data" / "frames"
+    out = json.loads((root / "metrics" / "eval.json").read_text())
+    keys = {"mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct"}
+    for variant in ("full", "init_only", "baseline"):
+        assert set(out[variant]) == keys
+    assert set(out["per_object"]) == {TEST_OBJECT}
+    assert set(out["per_object"][TEST_OBJECT]) == {"full", "init_only", "baseline"}
+    assert out["full"] == out["init_only"]              # zero displacement: the same joints, the same fit
+    # the baseline's MPJPE, recomputed from its joints and the ground truth
+    fits = read_variant_table(root / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])
+    hand_data = read_hand_model(yaml.safe_load((root / "params.yaml").read_text())["hand"]["model_path"])
+    errs = []
+    for _, seq in split_sequences(frames, "test").iterrows():
+        seg = read_segment(frames, seq)
+        _, gt_j = ground_truth_hand(hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose, seg.transl)
+        errs.append(np.linalg.norm(fits.loc[("baseline", seg.name), "joints"].reshape(-1, 21, 3) - gt_j, axis=-1).mean(1))
+    assert out["baseline"]["mpjpe_mm"] == pytest.approx(np.concatenate(errs).mean() * 1e3, abs=1e-3)
+    assert out["frames"] == sum(len(e) for e in errs)
+    assert len(list((root / "plots" / "predict").glob("*.png"))) == 1
