@@ -79,8 +79,12 @@ def _sides_in_file(path: Path, sides: tuple[str, ...]) -> tuple[str, ...]:
     return present or sides
 
 
-def _file_digest(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def _mesh_digest(path: Path) -> str:
+    """Digest of a mesh's content (vertices and faces as loaded), not of its file's bytes."""
+    mesh = trimesh.load(path, process=False, force="mesh")
+    h = hashlib.sha256(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+    return h.hexdigest()
 
 
 def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: str | Path,
@@ -91,11 +95,13 @@ def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: st
     ctx = _Context(str(hand_model_path), params, skip_bad)
     results = map_jobs(functools.partial(_segments_of_file, ctx), files, workers, "frames", "file",
                        [1] * len(files))
-    segments, meshes = [], {}
+    segments, meshes, digests = [], {}, {}
     for per_file in results:
         for seg, mesh in per_file:
             segments.append(seg)
-            digest = _file_digest(Path(mesh))
+            if mesh not in digests:
+                digests[mesh] = _mesh_digest(Path(mesh))
+            digest = digests[mesh]
             known = meshes.setdefault(seg.object_name, (mesh, digest))
             if known[1] != digest:
                 raise DataFormatError(f"{mesh}: object {seg.object_name!r} has a different mesh than {known[0]}")
