@@ -1,8 +1,11 @@
 """Signed distance to an object surface on open3d's RaycastingScene.
 
 Watertight meshes use the scene's signed distance (inside negative). For meshes that are
-not watertight the inside test is unreliable, so the sign comes from the closest
-triangle's normal: ``sign((p - closest) . n)`` on the unsigned distance.
+not watertight the inside test is unreliable, so the sign comes from the surface normal at
+the closest point: ``sign((p - closest) . n)`` on the unsigned distance, with ``n`` the
+vertex normals interpolated barycentrically there. (The closest triangle's own normal gives
+the wrong sign off edges and rims, where the closest point is shared by triangles facing
+different ways: points centimetres outside a bowl's rim came out "inside".)
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ class ObjectField:
         legacy = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(mesh.vertices, np.float64)),
                                            o3d.utility.Vector3iVector(np.asarray(mesh.faces, np.int32)))
         self._scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(legacy))
+        self._faces = np.asarray(mesh.faces)
+        self._vertex_normals = np.asarray(mesh.vertex_normals, dtype=np.float64)
         self._grid = None
         self._mirror = False
         if grid_pitch is not None:
@@ -72,6 +77,9 @@ class ObjectField:
             closest = self._scene.compute_closest_points(query)
             delta = pts - closest["points"].numpy()
             dist = np.linalg.norm(delta, axis=1)
-            side = np.einsum("ij,ij->i", delta, closest["primitive_normals"].numpy())
+            uv = closest["primitive_uvs"].numpy().astype(np.float64)  # closest = (1-u-v) v0 + u v1 + v v2
+            corners = self._vertex_normals[self._faces[closest["primitive_ids"].numpy()]]  # (N,3,3)
+            normal = np.einsum("ki,kij->kj", np.c_[1.0 - uv.sum(1), uv], corners)
+            side = np.einsum("ij,ij->i", delta, normal)
             d = np.where(side < 0, -dist, dist)
         return d.reshape(points.shape[:-1]).astype(np.float64)

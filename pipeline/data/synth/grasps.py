@@ -22,7 +22,7 @@ from pipeline.geometry.object_field import ObjectField
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, minimal_rotation
 from pipeline.hand.kinematic_tree import FINGER_CHAINS
 from pipeline.hand.layer import HandModel
-from pipeline.hand.pose_space import HandAxes, articulate_joints, hand_axes
+from pipeline.hand.pose_space import HandAxes, articulate_joints, curl_flexion, hand_axes
 
 DIGITS = ("thumb", "index", "middle", "ring", "pinky")
 GRASP_TYPES = ("power", "precision", "tripod", "lateral")
@@ -98,28 +98,43 @@ class GraspSynthesizer:
         candidates = np.arange(len(points))
         if min_normal_z is not None:
             candidates = candidates[normals[:, 2] >= min_normal_z]
+        pinch_weight = 0.0
         if floor_z is not None:  # grasp the upper part: the lower one leaves no room for fingers
             height = points[:, 2].max() - floor_z
             candidates = candidates[points[candidates, 2] >= floor_z + 0.35 * height]
-        if len(candidates) == 0:
+            pinch_weight = pinch_share(points, floor_z)
+        if len(candidates) == 0 and pinch_weight == 0.0:
             return None
         for _ in range(self.settings.attempts):
-            kind = grasp_type or GRASP_TYPES[rng.integers(len(GRASP_TYPES))]
-            i = candidates[rng.integers(len(candidates))]
-            n = np.asarray(normals[i], dtype=np.float64)
-            result = self._attempt(field, np.asarray(points[i], dtype=np.float64), n / np.linalg.norm(n), kind, rng,
-                                   floor_z)
+            if grasp_type is not None:
+                kind = grasp_type
+            elif pinch_weight > 0.0 and (len(candidates) == 0 or rng.random() < pinch_weight):
+                kind = "pinch"
+            else:
+                kind = GRASP_TYPES[rng.integers(len(GRASP_TYPES))]
+            if kind == "pinch":
+                if floor_z is None:
+                    raise ValueError("pinch grasps are made from above an object on a table: give floor_z")
+                result = self._attempt_pinch(field, points, normals, rng, floor_z)
+            else:
+                if len(candidates) == 0:
+                    continue
+                i = candidates[rng.integers(len(candidates))]
+                n = np.asarray(normals[i], dtype=np.float64)
+                result = self._attempt(field, np.asarray(points[i], dtype=np.float64), n / np.linalg.norm(n), kind,
+                                       rng, floor_z)
             if result is not None:
                 return result
         return None
 
     def _clearance(self, field, verts: np.ndarray, floor_z: float | None) -> np.ndarray:
-        """(...,V) distance of hand vertices to the object, or to the table if nearer."""
+        """(...,V) distance of hand vertices to the object, or to the table if nearer; the
+        table counts 0.5 mm nearer than it is, so the -0.5 mm placement slack never lets a
+        vertex under the table top."""
         d = field.fast_signed_distance(verts)
-        return d if floor_z is None else np.minimum(d, verts[..., 2] - floor_z)
+        return d if floor_z is None else np.minimum(d, verts[..., 2] - floor_z - 0.0005)
 
     def _attempt(self, field, point, normal, kind, rng, floor_z=None, candidates: int = 16):
-        s = self.settings
         offset_range, opp_range, closing = _TYPE_SETTINGS[kind]
         spread = rng.normal(0.0, np.deg2rad(4.0), 4)
         opposition_target = np.deg2rad(rng.uniform(*opp_range))
@@ -148,15 +163,103 @@ class GraspSynthesizer:
             offset += 0.005
         if chosen is None:
             return None
-        global_orient, transl = orients[chosen], transls[chosen]
+        return self._finish(field, orients[chosen], transls[chosen], flex, spread, opposition, opposition_target,
+                            closing, rng, floor_z, open_pose, kind, point, normal)
+
+    def _attempt_pinch(self, field, points, normals, rng, floor_z: float, candidates: int = 16) -> dict | None:
+        """A tip pinch from above: palm down, thumb on one side of the object, index and
+        middle on the opposite side, the tips between the table and the object's top.
+
+        Picks a side point ``a`` (near-horizontal normal, in the object's top 4 cm), the
+        opposite side ``b`` along the inward horizontal, and pre-shapes whose thumb-to-fingers
+        gap exceeds the width |b - a| by 8-30 mm; places the tips' midpoint at the middle of
+        ``ab`` with the palm facing down (tilted up to 25 deg about ``ab``), raising the hand
+        until the open pre-shape clears the object and the table, then closes as usual.
+        """
+        pair = pinch_pair(points, normals, rng, floor_z)
+        if pair is None:
+            return None
+        a, b = pair
+        u = b - a
+        u[2] = 0.0
+        width = float(np.linalg.norm(b - a))
+        u /= np.linalg.norm(u)
+        d = np.deg2rad
+        curl = rng.uniform(0.15, 0.55, candidates)
+        # ring and pinky curl less than index and middle, so their tips stay higher, off the table
+        curls = np.stack([curl, curl, curl * rng.uniform(0.2, 0.9, candidates), curl * rng.uniform(0.2, 0.9, candidates)], 1)
+        thumb_flex = np.stack([rng.uniform(0, d(10), candidates), rng.uniform(d(5), d(20), candidates),
+                               rng.uniform(d(5), d(25), candidates)], 1)
+        flex = curl_flexion(curls, thumb_flex)
+        spread = rng.normal(0.0, d(3.0), (candidates, 4))
+        opposition = rng.uniform(d(45), d(70), candidates)
+        open_poses = articulate_joints(self.axes, flex, spread, opposition)
+        zero = np.zeros((candidates, 3))
+        _, rest = self._forward(zero, open_poses, zero)
+        thumb, fingers = rest[:, 16], (rest[:, 17] + rest[:, 18]) / 2
+        gap = np.linalg.norm(fingers - thumb, axis=1)
+        keep = np.nonzero((gap >= width + 0.008) & (gap <= width + 0.03))[0]
+        if len(keep) == 0:
+            return None
+        k = len(keep)
+        # hand frame: e1 thumb -> fingers, e3 out of the palm; world: E1 = +-u, E3 = down, tilted about E1
+        e1 = (fingers - thumb)[keep] / gap[keep, None]
+        e3 = self.palm_normal - (e1 @ self.palm_normal)[:, None] * e1
+        e3 /= np.linalg.norm(e3, axis=1, keepdims=True)
+        hand = np.stack([e1, np.cross(e3, e1), e3], 2)                     # (k,3,3) columns
+        big_e1 = np.where(rng.random(k)[:, None] < 0.5, u, -u)
+        tilt = axis_angle_to_matrix(big_e1 * rng.uniform(-d(25), d(25), (k, 1)))
+        big_e3 = np.einsum("kij,j->ki", tilt, np.array([0.0, 0.0, -1.0]))
+        world = np.stack([big_e1, np.cross(big_e3, big_e1), big_e3], 2)
+        rots = world @ hand.transpose(0, 2, 1)
+        orients = matrix_to_axis_angle(rots)
+        mid = (thumb[keep] + fingers[keep]) / 2
+        target = (a + b) / 2 + np.array([0.0, 0.0, rng.uniform(-0.002, 0.004)])
+        target[2] = max(target[2], floor_z + 0.007)
+        base = target - self.root - np.einsum("kij,kj->ki", rots, mid - self.root)
+        chosen = None
+        for step in range(6):
+            transls = base + np.array([0.0, 0.0, 0.004 * step])
+            verts, _ = self._forward(orients, open_poses[keep], transls)
+            clear = self._clearance(field, verts, floor_z).min(1)
+            ok = np.nonzero(clear > -0.0005)[0]
+            if len(ok):
+                chosen = ok[np.argmin(clear[ok])]
+                break
+        if chosen is None:
+            return None
+        c = keep[chosen]
+        # slide the hand along thumb -> fingers until the thumb rests 1 mm from the object
+        transl, thumb = transls[chosen], self.digit_vertices["thumb"]
+        for _ in range(2):
+            gap_thumb = field.signed_distance(verts[chosen, thumb] + (transl - transls[chosen])).min()
+            transl = transl + (gap_thumb - 0.001) * big_e1[chosen]
+        verts, _ = self._forward(orients[chosen][None], open_poses[c][None], transl[None])
+        if self._clearance(field, verts[0], floor_z).min() < -0.0005:
+            return None
+        # the fingers close toward their flexion limits onto the far side; the thumb stays
+        state = np.r_[flex[c], opposition[c]]
+        target = state.copy()
+        limits = np.deg2rad(_LIMITS_DEG["finger"])
+        for dig in ("index", "middle", "ring", "pinky"):
+            target[[j - 1 for j in FINGER_CHAINS[dig][:3]]] = limits
+        return self._finish(field, orients[chosen], transl, flex[c], spread[c], float(opposition[c]),
+                            float(opposition[c]), DIGITS, rng, floor_z, open_poses[c], "pinch",
+                            (a + b) / 2, -big_e3[chosen], target)
+
+    def _finish(self, field, global_orient, transl, flex, spread, opposition, opposition_target, closing, rng,
+                floor_z, open_pose, kind, point, normal, target: np.ndarray | None = None) -> dict | None:
+        """Close the placed open hand (see :meth:`_close`) and keep the grasp if it meets the
+        acceptance rule."""
+        s = self.settings
         flex, opposition = self._close(field, global_orient, transl, flex, spread, opposition, opposition_target,
-                                       closing, rng, floor_z)
+                                       closing, rng, floor_z, target)
         pose = articulate_joints(self.axes, flex, spread, opposition)
         verts, joints = self._forward(global_orient[None], pose[None], transl[None])
         d = field.signed_distance(verts[0])
         if d.min() < -s.max_penetration_mm * 1e-3:
             return None
-        if floor_z is not None and verts[0][:, 2].min() < floor_z - 0.001:
+        if floor_z is not None and verts[0][:, 2].min() < floor_z:  # nothing under the table top
             return None
         touching = [dig for dig in DIGITS if np.abs(d[self.digit_vertices[dig]]).min() <= s.contact_mm * 1e-3]
         if "thumb" not in touching or len(touching) < 3:
@@ -166,11 +269,14 @@ class GraspSynthesizer:
                 "contact_point": point, "contact_normal": normal}
 
     def _close(self, field, global_orient, transl, flex, spread, opposition, opposition_target,
-               closing, rng, floor_z=None):
+               closing, rng, floor_z=None, target: np.ndarray | None = None):
         """Close each digit's free joints together until one of its links touches; repeat.
 
         The state is 16 values: flexion of joints 1..15 and (last) the thumb's opposition,
-        which closes with the thumb's CMC. Returns (flexion (15,), opposition).
+        which closes with the thumb's CMC. ``target`` (16,): the state the digits close
+        toward; by default the joint limits (``opposition_target`` for the opposition) for
+        the ``closing`` digits and a random relaxed curl for the others. Returns (flexion
+        (15,), opposition).
         """
         s = self.settings
         limits = np.zeros(16)
@@ -178,13 +284,14 @@ class GraspSynthesizer:
             lim = _LIMITS_DEG["thumb" if dig == "thumb" else "finger"]
             for k, joint in enumerate(FINGER_CHAINS[dig][:3]):
                 limits[joint - 1] = np.deg2rad(lim[k])
-        target = limits.copy()
-        target[15] = opposition_target
-        # fingers that do not close to contact relax to a random curl (still stopped by contact)
-        for dig in DIGITS:
-            if dig not in closing:
-                for joint in FINGER_CHAINS[dig][:3]:
-                    target[joint - 1] = limits[joint - 1] * rng.uniform(0.2, 0.6)
+        if target is None:
+            target = limits.copy()
+            target[15] = opposition_target
+            # fingers that do not close to contact relax to a random curl (still stopped by contact)
+            for dig in DIGITS:
+                if dig not in closing:
+                    for joint in FINGER_CHAINS[dig][:3]:
+                        target[joint - 1] = limits[joint - 1] * rng.uniform(0.2, 0.6)
         # per digit: the state indices of each link's joint (the thumb's CMC link adds opposition)
         link_state = {dig: [[j - 1] for j in FINGER_CHAINS[dig][:3]] for dig in DIGITS}
         link_state["thumb"][0] = [15, FINGER_CHAINS["thumb"][0] - 1]
@@ -251,6 +358,43 @@ class GraspSynthesizer:
                 locked = {i for group in link_state[dig][: touched + 1] for i in group}
                 free[dig] = [i for i in free[dig] if i not in locked]
         return state[:15], float(state[15])
+
+
+def pinch_share(points: np.ndarray, floor_z: float) -> float:
+    """Share of grasp attempts that are tip pinches from above, for an object resting on a
+    table top at ``floor_z``: 0.8 for low (under 3 cm) or narrow (under 6 cm across,
+    horizontally) objects, which the palm grasps cannot surround without the table; 0.2
+    otherwise. points (N,3) the surface sample, object frame, metres."""
+    height = points[:, 2].max() - floor_z
+    extent = points[:, :2].max(0) - points[:, :2].min(0)
+    return 0.8 if height < 0.03 or extent.min() < 0.06 else 0.2
+
+
+def pinch_pair(points: np.ndarray, normals: np.ndarray, rng: np.random.Generator, floor_z: float,
+               max_width: float = 0.06, tube: float = 0.004) -> tuple[np.ndarray, np.ndarray] | None:
+    """Two opposite side points (a, b) (3,) to pinch, or None.
+
+    ``a``: a random sample point with a near-horizontal normal (|n_z| < 0.6), at least 3 mm
+    above the table and within the object's top 4 cm; ``b``: the nearest sample point along
+    the inward horizontal from ``a`` (within ``tube`` of that line, facing the other way,
+    2 mm to ``max_width`` away). points/normals (N,3), object frame, metres.
+    """
+    top = points[:, 2].max()
+    side = np.nonzero((np.abs(normals[:, 2]) < 0.6) & (points[:, 2] >= max(floor_z + 0.003, top - 0.04)))[0]
+    if len(side) == 0:
+        return None
+    i = side[rng.integers(len(side))]
+    a, n = points[i], normals[i].astype(np.float64)
+    inward = -np.array([n[0], n[1], 0.0])
+    inward /= np.linalg.norm(inward)
+    rel = points - a
+    along = rel @ inward
+    off = np.linalg.norm(rel - along[:, None] * inward, axis=1)
+    hit = np.nonzero((along > 0.002) & (along < max_width) & (off < tube) & (normals @ inward > 0.3))[0]
+    if len(hit) == 0:
+        return None
+    j = hit[np.argmin(along[hit])]
+    return np.asarray(a, dtype=np.float64), np.asarray(points[j], dtype=np.float64)
 
 
 def _finger_flexion(curl: float) -> np.ndarray:

@@ -206,46 +206,53 @@ def _timeline(poser, mesh, field, g_orient, g_transl, g_pose, o_pose, normal, re
     obj_rot, obj_t = np.concatenate(parts_rot), np.concatenate(parts_t)
     hand = {"global_orient": np.concatenate(orient), "transl": np.concatenate(transl),
             "fullpose": np.ascontiguousarray(np.concatenate(pose))}
-    verts = poser.vertices(hand["global_orient"], hand["fullpose"], hand["transl"])
-    if verts[..., 2].min() < TABLE_TOP - 0.002:
+    # While carried the hand is rigid in the object's frame: pose only the frames before and
+    # after the hold, and move the grasp frame's object-frame vertices with the object.
+    n = len(obj_t)
+    free = np.r_[0:n_app, n_app + n_hold:n]
+    verts = poser.vertices(hand["global_orient"][free], hand["fullpose"][free], hand["transl"][free])
+    local = _to_object_frame(verts, obj_rot[free], obj_t[free])
+    grasp_local = local[n_app - 1]
+    hold_z = np.einsum("vj,tj->tv", grasp_local, hold_rot[:, 2]) + hold_t[:, 2:3]   # world z while carried
+    if min(verts[..., 2].min(), hold_z.min()) < TABLE_TOP - 0.002:
         return None  # the hand would go through the table
-    local = _to_object_frame(verts, obj_rot, obj_t)
-    dist = field.fast_signed_distance(local)  # (T,V)
-    min_d = dist.min(1)
+    free_dist = field.fast_signed_distance(local)  # (T_free,V)
+    min_d = np.empty(n)
+    min_d[free] = free_dist.min(1)
+    min_d[n_app:n_app + n_hold] = free_dist[n_app - 1].min()
     closing_start = int(np.argmax(finger > 0)) if (finger > 0).any() else n_app
     if (min_d[:closing_start] < s.clearance).any():
         return None  # touched the object before the fingers began to close
-    contact = _contacts(local, dist, mesh, poser.part, "right" if poser.model.side == "right" else "left",
+    contact = _contacts(local, free, min_d, mesh, poser.part, "right" if poser.model.side == "right" else "left",
                         s.contact_threshold, n_app, n_hold)
     return {"object_rotation": obj_rot, "object_translation": obj_t, "hand": hand, "contact": contact,
             "grasp_frame": n_app - 1, "release_frame": n_app + n_hold if release else -1, "min_distance": min_d}
 
 
-def _contacts(local, dist, mesh, part, side, threshold, n_app, n_hold):
+def _contacts(local, frames, min_d, mesh, part, side, threshold, n_app, n_hold):
     """(T, n_object_vertices) int8: GRAB id of the nearest hand part within ``threshold``.
 
-    The relative hand-object configuration is constant while the object is carried, so
-    the hold frames reuse the grasp frame's map."""
-    t = len(local)
+    local (F,V,3): the hand's object-frame vertices at frames ``frames`` (F,) -- every frame
+    but the hold ones, whose relative hand-object configuration is the grasp frame's
+    (``n_app - 1``), so they reuse its map; min_d (T,) closest signed distance per frame."""
+    t = len(min_d)
     obj_v = np.asarray(mesh.vertices)
     contact = np.zeros((t, len(obj_v)), dtype=np.int8)
     ids = np.array([hand_part_id(side, j) for j in range(16)], dtype=np.int8)[part]
 
-    def frame_map(i):
-        tree = cKDTree(local[i])
+    def frame_map(points):
+        tree = cKDTree(points)
         d, nearest = tree.query(obj_v, distance_upper_bound=threshold)
         hit = np.isfinite(d)
         out = np.zeros(len(obj_v), dtype=np.int8)
         out[hit] = ids[nearest[hit]]
         return out
 
-    near = dist.min(1) <= threshold
-    grasp_map = frame_map(n_app - 1) if near[n_app - 1] else np.zeros(len(obj_v), np.int8)
-    for i in range(t):
-        if n_app - 1 <= i < n_app + n_hold:
-            contact[i] = grasp_map
-        elif near[i]:
-            contact[i] = frame_map(i)
+    near = min_d <= threshold
+    for k, i in enumerate(frames):
+        if near[i]:
+            contact[i] = frame_map(local[k])
+    contact[n_app:n_app + n_hold] = contact[n_app - 1]
     return contact
 
 
