@@ -35,6 +35,7 @@ raw_mocap:
   workers: 2
   objects: null           # null: every library object; or a list of names
   grid_pitch: 0.003       # signed-distance grid (m) used while synthesizing
+  retries: 2              # a sequence whose grasp search failed tries again with this many other seeds
 
 static_grasps:
   seed: 0

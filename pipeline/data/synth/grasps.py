@@ -40,11 +40,13 @@ _TYPE_SETTINGS = {
 @dataclass(frozen=True)
 class GraspSettings:
     """contact_mm: a finger touches when its closest vertex is this near; touch_mm: the
-    closing stops a link at this distance; max_penetration_mm: deepest allowed vertex;
+    closing stops a link at this distance (pinch_touch_mm for tip pinches, whose thumb is also
+    placed this near); max_penetration_mm: deepest allowed vertex;
     steps: closing increments per stage; attempts: tries per requested grasp."""
 
     contact_mm: float = 3.0
     touch_mm: float = 0.8
+    pinch_touch_mm: float = 0.4
     max_penetration_mm: float = 2.0
     steps: int = 24
     attempts: int = 80
@@ -229,11 +231,11 @@ class GraspSynthesizer:
         if chosen is None:
             return None
         c = keep[chosen]
-        # slide the hand along thumb -> fingers until the thumb rests 1 mm from the object
+        # slide the hand along thumb -> fingers until the thumb rests pinch_touch_mm from the object
         transl, thumb = transls[chosen], self.digit_vertices["thumb"]
         for _ in range(2):
             gap_thumb = field.signed_distance(verts[chosen, thumb] + (transl - transls[chosen])).min()
-            transl = transl + (gap_thumb - 0.001) * big_e1[chosen]
+            transl = transl + (gap_thumb - self.settings.pinch_touch_mm * 1e-3) * big_e1[chosen]
         verts, _ = self._forward(orients[chosen][None], open_poses[c][None], transl[None])
         if self._clearance(field, verts[0], floor_z).min() < -0.0005:
             return None
@@ -245,15 +247,16 @@ class GraspSynthesizer:
             target[[j - 1 for j in FINGER_CHAINS[dig][:3]]] = limits
         return self._finish(field, orients[chosen], transl, flex[c], spread[c], float(opposition[c]),
                             float(opposition[c]), DIGITS, rng, floor_z, open_poses[c], "pinch",
-                            (a + b) / 2, -big_e3[chosen], target)
+                            (a + b) / 2, -big_e3[chosen], target, self.settings.pinch_touch_mm)
 
     def _finish(self, field, global_orient, transl, flex, spread, opposition, opposition_target, closing, rng,
-                floor_z, open_pose, kind, point, normal, target: np.ndarray | None = None) -> dict | None:
+                floor_z, open_pose, kind, point, normal, target: np.ndarray | None = None,
+                touch_mm: float | None = None) -> dict | None:
         """Close the placed open hand (see :meth:`_close`) and keep the grasp if it meets the
         acceptance rule."""
         s = self.settings
         flex, opposition = self._close(field, global_orient, transl, flex, spread, opposition, opposition_target,
-                                       closing, rng, floor_z, target)
+                                       closing, rng, floor_z, target, touch_mm)
         pose = articulate_joints(self.axes, flex, spread, opposition)
         verts, joints = self._forward(global_orient[None], pose[None], transl[None])
         d = field.signed_distance(verts[0])
@@ -269,14 +272,14 @@ class GraspSynthesizer:
                 "contact_point": point, "contact_normal": normal}
 
     def _close(self, field, global_orient, transl, flex, spread, opposition, opposition_target,
-               closing, rng, floor_z=None, target: np.ndarray | None = None):
+               closing, rng, floor_z=None, target: np.ndarray | None = None, touch_mm: float | None = None):
         """Close each digit's free joints together until one of its links touches; repeat.
 
         The state is 16 values: flexion of joints 1..15 and (last) the thumb's opposition,
         which closes with the thumb's CMC. ``target`` (16,): the state the digits close
         toward; by default the joint limits (``opposition_target`` for the opposition) for
         the ``closing`` digits and a random relaxed curl for the others. Returns (flexion
-        (15,), opposition).
+        (15,), opposition). ``touch_mm``: the stopping distance, default ``settings.touch_mm``.
         """
         s = self.settings
         limits = np.zeros(16)
@@ -297,7 +300,7 @@ class GraspSynthesizer:
         link_state["thumb"][0] = [15, FINGER_CHAINS["thumb"][0] - 1]
         free = {dig: [i for group in link_state[dig] for i in group] for dig in DIGITS}
         state = np.r_[flex, opposition]
-        touch = s.touch_mm * 1e-3
+        touch = (s.touch_mm if touch_mm is None else touch_mm) * 1e-3
         grid = np.linspace(0.0, 1.0, s.steps + 1)[1:]
         for _ in range(3):
             active = [dig for dig in DIGITS if free[dig]]

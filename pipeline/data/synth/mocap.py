@@ -43,6 +43,7 @@ class MocapParams:
     workers: int = 2
     objects: tuple[str, ...] | None = None   # None: every library object
     grid_pitch: float = 0.003
+    retries: int = 2   # a sequence whose grasp search failed tries again with this many other seeds
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,6 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
     results = []
     failures = 0
     for spec in specs:
-        rng = np.random.default_rng(np.random.SeedSequence(ctx.params.seed, spawn_key=(spec.index,)))
         subject = ctx.subjects[spec.subject]
         # an object that defeated two sequences in a row gets a small budget (fail fast);
         # deterministic, since one object's sequences always run in order in one process
@@ -122,8 +122,14 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
         synth = GraspSynthesizer(right_model, subject.betas, GraspSettings(attempts=15) if hard else GraspSettings())
         right, left = HandPoser(right_model, subject.betas), HandPoser(left_model, subject.betas)
         start = time.perf_counter()
-        seq = generate_sequence(synth, right, left, mesh, fld, mirrored, (points, normals), spec.side,
-                                spec.release, rng, SequenceSettings(tries=1) if hard else SequenceSettings())
+        seq = None
+        for retry in range(1 if hard else ctx.params.retries + 1):  # a failed sequence retries with other seeds
+            key = (spec.index,) if retry == 0 else (spec.index, retry)
+            rng = np.random.default_rng(np.random.SeedSequence(ctx.params.seed, spawn_key=key))
+            seq = generate_sequence(synth, right, left, mesh, fld, mirrored, (points, normals), spec.side,
+                                    spec.release, rng, SequenceSettings(tries=1) if hard else SequenceSettings())
+            if seq is not None:
+                break
         failures = 0 if seq is not None else failures + 1
         info = {"object": name, "split": object_split(name), "side": spec.side, "written": seq is not None,
                 "seconds": time.perf_counter() - start, "path": spec.relative_path(ctx.subjects)}
