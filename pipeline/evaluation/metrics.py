@@ -30,19 +30,20 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from pipeline.evaluation.collision import (mesh_collision_object, meshes_collide,
-                                           surface_candidate_triangles)
+from pipeline.evaluation.collision import mesh_collision_object, meshes_collide
+from pipeline.evaluation.inside import points_inside_mesh, triangle_bounds
 from pipeline.evaluation.seal import seal_hand
 from pipeline.geometry.object_field import ObjectField
 
 CONTACT_THRESHOLD = 0.002
 IV_PITCH = 0.005
+FIELD_REACH = 0.03  # m: beyond this from the object's box, the box distance is bound enough
 
 
 def to_object_frame(points: np.ndarray, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
     """World points (T,N,3) -> the object's frame, given its poses R_t (T,3,3), t_t (T,3)
     (object vertices at frame t are ``R_t v + t_t``): ``R_t^T (p - t_t)``. Metres."""
-    return np.einsum("tnj,tjk->tnk", points - translations[:, None], rotations)
+    return (points - translations[:, None]) @ rotations
 
 
 def mpjpe_mm(pred_joints: np.ndarray, gt_joints: np.ndarray) -> tuple[float, np.ndarray]:
@@ -117,15 +118,22 @@ class ObjectGeometry:
 def _signed_distances(obj: ObjectGeometry, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Signed distances of points (T,V,3) to the object, exact where they could be inside
     or on it. Returns (exact (T,V) with NaN where not computed, lower bound of |d| (T,V));
-    a NaN entry is certainly outside the object."""
+    a NaN entry is certainly outside the object.
+
+    The distance to the object's bounding box bounds every point's distance from below;
+    points farther than ``FIELD_REACH`` from the box keep that bound (they matter to no
+    metric), nearer ones get the grid's bound, and those the grid cannot place outside get
+    the exact distance."""
     exact = np.full(points.shape[:-1], np.nan)
+    gap = np.maximum(np.maximum(obj.bounds[0] - points, points - obj.bounds[1]), 0.0)
+    lower = np.sqrt(np.einsum("...i,...i->...", gap, gap))
     if obj.watertight:
-        approx = obj.field.fast_signed_distance(points)
-        near = approx <= obj.grid_error
-        lower = np.maximum(approx - obj.grid_error, 0.0)
+        close = lower <= FIELD_REACH
+        approx = obj.field.fast_signed_distance(points[close])
+        lower[close] = np.maximum(approx - obj.grid_error, 0.0)
+        near = np.zeros(lower.shape, bool)
+        near[close] = approx <= obj.grid_error
     else:  # the normal-sign heuristic is not Lipschitz: outside the bounds is the only safe cut
-        gap = np.maximum(np.maximum(obj.bounds[0] - points, points - obj.bounds[1]), 0.0)
-        lower = np.linalg.norm(gap, axis=-1)
         near = lower <= 0.0
     if near.any():
         exact[near] = obj.field.signed_distance(points[near])
@@ -133,34 +141,30 @@ def _signed_distances(obj: ObjectGeometry, points: np.ndarray) -> tuple[np.ndarr
     return exact, lower
 
 
-def _hand_scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+def _distance_scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    """Ray-casting scene of a few triangles (only the vertices they use), for distances."""
+    used, local = np.unique(faces, return_inverse=True)
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, dtype=np.float32)),
-                        o3d.core.Tensor(np.ascontiguousarray(faces, dtype=np.uint32)))
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices[used], dtype=np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(local.reshape(-1, 3), dtype=np.uint32)))
     return scene
-
-
-def _inside(scene: o3d.t.geometry.RaycastingScene, points: np.ndarray) -> np.ndarray:
-    """Points (N,3) inside the scene's closed mesh (ray parity)."""
-    if len(points) == 0:
-        return np.zeros(0, bool)
-    pts = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
-    return scene.compute_occupancy(pts).numpy() > 0.5
 
 
 def _in_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.all((points >= lo) & (points <= hi), 1))
 
 
-def _frame_iv(obj: ObjectGeometry, scene, vertices: np.ndarray, pitch: float) -> float:
-    """Intersection volume (cm^3) of one frame's sealed hand (scene) and the object."""
+def _frame_iv(obj: ObjectGeometry, inside_hand, lo: np.ndarray, hi: np.ndarray, pitch: float) -> float:
+    """Intersection volume (cm^3) of one frame's sealed hand (bounds lo, hi (3,); inside
+    test ``inside_hand(points (N,3)) -> (N,) bool``) and the object: the object's occupied
+    voxels in the hand's box, tested against the hand."""
     k0, occupied = obj.voxel_occupancy(pitch)
-    lo = np.maximum(np.ceil(vertices.min(0) / pitch - 0.5).astype(int) - k0, 0)
-    hi = np.minimum(np.floor(vertices.max(0) / pitch - 0.5).astype(int) - k0 + 1, occupied.shape)
+    lo = np.maximum(np.ceil(lo / pitch - 0.5).astype(int) - k0, 0)
+    hi = np.minimum(np.floor(hi / pitch - 0.5).astype(int) - k0 + 1, occupied.shape)
     if np.any(hi <= lo):
         return 0.0
     cells = np.argwhere(occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo + k0
-    count = int(_inside(scene, (cells + 0.5) * pitch).sum())
+    count = int(inside_hand((cells + 0.5) * pitch).sum())
     return count * pitch**3 * 1e6
 
 
@@ -176,44 +180,70 @@ class FrameMetrics:
     contacts: np.ndarray | None
 
 
-def _longest_edges(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    tri = vertices[faces]
-    return np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=-1).max(1)
+def _unique_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(edges (E,2) undirected vertex pairs, face_edges (F,3) ids into edges) of faces (F,3)."""
+    n = int(faces.max()) + 1
+    half = np.sort(np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], 1).reshape(-1, 2), 1)
+    keys, inverse = np.unique(half[:, 0] * n + half[:, 1], return_inverse=True)
+    return np.stack([keys // n, keys % n], 1), inverse.reshape(-1, 3)
 
 
-def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, exact: np.ndarray, lower: np.ndarray,
-           want_contacts: bool, iv_pitch: float | None, threshold: float) -> tuple[np.ndarray | None, bool, float]:
+def _longest_edges(vertices: np.ndarray, edges: np.ndarray, face_edges: np.ndarray) -> np.ndarray:
+    """Longest edge (T,F) metres of each face, vertices (T,V,3), from :func:`_unique_edges`."""
+    by_vertex = np.ascontiguousarray(vertices.transpose(1, 0, 2))  # (V,T,3): gathers copy whole rows
+    d = by_vertex[edges[:, 0]] - by_vertex[edges[:, 1]]
+    length = np.sqrt(np.einsum("eti,eti->et", d, d))
+    return np.maximum(np.maximum(length[face_edges[:, 0]], length[face_edges[:, 1]]), length[face_edges[:, 2]]).T
+
+
+def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, longest: np.ndarray, worst: np.ndarray,
+           lower: np.ndarray, hand_inside: bool, want_contacts: bool, iv_pitch: float | None,
+           threshold: float) -> tuple[np.ndarray | None, bool, float]:
     """(contact map (N,) or None, collides, IV cm^3) of one frame; see hand_object_metrics.
+
+    longest (F,) longest edge of each face; worst (F,) largest lower bound over its vertices
+    of the distance to the object surface; lower (V,) those bounds; hand_inside: some hand
+    vertex is inside the object.
 
     Every hand point within ``threshold`` of the object surface lies on a face whose vertices
     are all within its longest edge L + threshold of that surface (the "band"); the faces
     that can cross the surface are those within L. With no band face the surfaces neither
-    touch nor cross, and the only remaining overlap is containment of a whole part.
+    touch nor cross, and the only remaining overlap is containment of a whole part. Inside
+    tests against the hand cast rays through only the triangles near the points asked
+    (:func:`points_inside_mesh`); distances use a scene of the band's triangles alone (no
+    other face comes within ``threshold`` of the object).
     """
     contact = np.zeros(len(obj.vertices), bool) if want_contacts else None
-    longest = _longest_edges(verts, faces)
-    worst = lower[faces].max(1)
     band = np.flatnonzero(worst <= longest + threshold)
-    hand_inside = bool((exact < 0).any())
     lo, hi = verts.min(0), verts.max(0)
+    bounds = []
+
+    def inside_hand(points: np.ndarray) -> np.ndarray:
+        if not bounds:
+            bounds.append(triangle_bounds(verts, faces))
+        return points_inside_mesh(verts, faces, points, bounds[0])
+
     if len(band) == 0:
         # no surface within reach: an object component lies wholly inside the hand or not at all
         maybe = [c for c in obj.components if np.all(obj.vertices[c].min(0) >= lo) and np.all(obj.vertices[c].max(0) <= hi)]
         if not maybe and not hand_inside:
             return contact, False, 0.0
-        scene = _hand_scene(verts, faces)
-        held = [c for c in maybe if _inside(scene, obj.vertices[c[:1]])[0]]
+        held = [c for c, inside in zip(maybe, inside_hand(obj.vertices[[c[0] for c in maybe]])) if inside]
         if want_contacts:
             for c in held:
                 contact[c] = True
         collides = hand_inside or bool(held)
-        return contact, collides, (_frame_iv(obj, scene, verts, iv_pitch) if collides and iv_pitch is not None else 0.0)
-    crossing = worst[band] <= longest[band]
-    collides = hand_inside or (bool(crossing.any()) and meshes_collide(
-        mesh_collision_object(verts, faces[band[crossing]]), obj.collision))
+        return contact, collides, (_frame_iv(obj, inside_hand, lo, hi, iv_pitch) if collides and iv_pitch is not None else 0.0)
+    crossing = band[worst[band] <= longest[band]]
+    if hand_inside:
+        collides = True
+    elif len(crossing):
+        used, local = np.unique(faces[crossing], return_inverse=True)
+        collides = meshes_collide(mesh_collision_object(verts[used], local.reshape(-1, 3)), obj.collision)
+    else:
+        collides = False
     if not want_contacts and not collides:
         return contact, False, 0.0
-    scene = _hand_scene(verts, faces if collides else faces[band])
     if want_contacts:
         # a point within threshold of a band face is within threshold + L/sqrt(3) of one of
         # its vertices (no point of a triangle is farther than L/sqrt(3) from all three);
@@ -227,12 +257,12 @@ def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, exact: np.
             ask = sel[np.isfinite(dist) & (dist > threshold)]
             if len(ask):
                 pts = o3d.core.Tensor(np.ascontiguousarray(obj.vertices[ask], dtype=np.float32))
-                contact[ask] = scene.compute_distance(pts).numpy() <= threshold
+                contact[ask] = _distance_scene(verts, faces[band]).compute_distance(pts).numpy() <= threshold
         if collides:  # object vertices inside the hand touch it too
             inner = _in_box(obj.vertices, lo, hi)
             inner = inner[~contact[inner]]
-            contact[inner[_inside(scene, obj.vertices[inner])]] = True
-    return contact, collides, (_frame_iv(obj, scene, verts, iv_pitch) if collides and iv_pitch is not None else 0.0)
+            contact[inner[inside_hand(obj.vertices[inner])]] = True
+    return contact, collides, (_frame_iv(obj, inside_hand, lo, hi, iv_pitch) if collides and iv_pitch is not None else 0.0)
 
 
 def hand_object_metrics(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_faces: np.ndarray, *,
@@ -250,12 +280,16 @@ def hand_object_metrics(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_fac
     verts, faces = seal_hand(hand_vertices, hand_faces)
     exact, lower = _signed_distances(obj, verts)
     pd = np.where(np.isnan(exact[:, :n_orig]), 0.0, np.maximum(-exact[:, :n_orig], 0.0)).max(1) * 1e3
+    hand_inside = (exact < 0).any(1)
+    longest = _longest_edges(verts, *_unique_edges(faces))
+    worst = np.maximum(np.maximum(lower[:, faces[:, 0]], lower[:, faces[:, 1]]), lower[:, faces[:, 2]])
     t = len(verts)
     maps = np.zeros((t, len(obj.vertices)), bool) if contacts else None
     iv = np.zeros(t) if iv_pitch is not None else None
     collides = np.zeros(t, bool)
     for i in range(t):
-        frame_map, collides[i], volume = _frame(obj, verts[i], faces, exact[i], lower[i], contacts, iv_pitch, threshold)
+        frame_map, collides[i], volume = _frame(obj, verts[i], faces, longest[i], worst[i], lower[i], bool(hand_inside[i]),
+                                                contacts, iv_pitch, threshold)
         if contacts:
             maps[i] = frame_map
         if iv_pitch is not None:
