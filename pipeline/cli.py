@@ -69,9 +69,14 @@ def cmd_data_synth(args: argparse.Namespace) -> int:
 
 
 def cmd_data_show(args: argparse.Namespace) -> int:
-    from pipeline.data.synth.show import grasp_panels, sequence_panels
+    from pipeline.data.synth.show import grasp_panels, obman_sequence_strip, sequence_panels
     from pipeline.hand.render import render_meshes
 
+    if args.obman_seq:
+        strip = obman_sequence_strip(Path(args.obman_seq), Path(args.hand), index=args.index, frames=args.frames)
+        render_meshes(strip, args.out, views=((30.0, -60.0),), shared_box=True)
+        print(f"wrote {args.out} ({len(strip)} frames of {strip[0][0].rsplit(' ', 1)[0]})")
+        return 0
     panels = []
     if Path(args.grasps).is_dir():
         panels += grasp_panels(Path(args.grasps), Path(args.hand), args.count)
@@ -182,6 +187,10 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--mocap", default="data/raw_mocap", help="GRAB-layout root")
     show.add_argument("--hand", default="data/hand/open_hand_right.pkl")
     show.add_argument("--count", type=int, default=5, help="panels per row")
+    show.add_argument("--obman-seq", help="instead: draw one synthesized sequence of this obman_seqs folder "
+                                          "(e.g. data/obman_seqs) as a strip of frames (the paper's Fig. 4)")
+    show.add_argument("--index", type=int, default=0, help="with --obman-seq: which kept sequence (manifest order)")
+    show.add_argument("--frames", type=int, default=6, help="with --obman-seq: frames in the strip")
     show.set_defaults(func=cmd_data_show)
 
     ev = sub.add_parser("evaluate", help="score a hand sequence against ground truth (MPJPE, PD, IV, C-IoU)")

@@ -31,7 +31,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from pipeline.evaluation.collision import mesh_collision_object, meshes_collide
-from pipeline.evaluation.inside import points_inside_mesh, triangle_bounds
+from pipeline.evaluation.inside import points_inside_mesh
 from pipeline.evaluation.seal import seal_hand
 from pipeline.geometry.object_field import ObjectField
 
@@ -81,6 +81,7 @@ class ObjectGeometry:
     collision: object
     bounds: np.ndarray
     components: list = field(repr=False)
+    component_bounds: np.ndarray = field(repr=False)
     _occupancy: dict = field(default_factory=dict, repr=False)
 
     @classmethod
@@ -98,8 +99,9 @@ class ObjectGeometry:
             (np.ones(faces.size), (np.repeat(faces[:, 0], 3), faces.ravel())), shape=(len(vertices),) * 2), directed=False)
         used = np.unique(faces)
         components = [used[label[used] == k] for k in np.unique(label[used])]
+        component_bounds = np.array([[vertices[c].min(0), vertices[c].max(0)] for c in components]).reshape(-1, 2, 3)
         return cls(vertices, faces, watertight, fld, error, mesh_collision_object(vertices, faces),
-                   np.stack([vertices.min(0), vertices.max(0)]), components)
+                   np.stack([vertices.min(0), vertices.max(0)]), components, component_bounds)
 
     def voxel_occupancy(self, pitch: float) -> tuple[np.ndarray, np.ndarray]:
         """(k0 (3,) int, occupied (nx,ny,nz) bool): lattice cells ``k0 + index`` (centres
@@ -154,18 +156,15 @@ def _in_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.all((points >= lo) & (points <= hi), 1))
 
 
-def _frame_iv(obj: ObjectGeometry, inside_hand, lo: np.ndarray, hi: np.ndarray, pitch: float) -> float:
-    """Intersection volume (cm^3) of one frame's sealed hand (bounds lo, hi (3,); inside
-    test ``inside_hand(points (N,3)) -> (N,) bool``) and the object: the object's occupied
-    voxels in the hand's box, tested against the hand."""
+def _iv_cells(obj: ObjectGeometry, lo: np.ndarray, hi: np.ndarray, pitch: float) -> np.ndarray:
+    """Centres (N,3) of the object's occupied voxels at ``pitch`` inside the box lo..hi (3,):
+    the only cells that can be inside both the object and a hand with those bounds."""
     k0, occupied = obj.voxel_occupancy(pitch)
     lo = np.maximum(np.ceil(lo / pitch - 0.5).astype(int) - k0, 0)
     hi = np.minimum(np.floor(hi / pitch - 0.5).astype(int) - k0 + 1, occupied.shape)
     if np.any(hi <= lo):
-        return 0.0
-    cells = np.argwhere(occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo + k0
-    count = int(inside_hand((cells + 0.5) * pitch).sum())
-    return count * pitch**3 * 1e6
+        return np.zeros((0, 3))
+    return (np.argwhere(occupied[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]) + lo + k0 + 0.5) * pitch
 
 
 @dataclass
@@ -196,44 +195,40 @@ def _longest_edges(vertices: np.ndarray, edges: np.ndarray, face_edges: np.ndarr
     return np.maximum(np.maximum(length[face_edges[:, 0]], length[face_edges[:, 1]]), length[face_edges[:, 2]]).T
 
 
-def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, longest: np.ndarray, worst: np.ndarray,
-           lower: np.ndarray, hand_inside: bool, want_contacts: bool, iv_pitch: float | None,
+def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+           longest: np.ndarray, worst: np.ndarray, hand_inside: bool, want_contacts: bool, iv_pitch: float | None,
            threshold: float) -> tuple[np.ndarray | None, bool, float]:
     """(contact map (N,) or None, collides, IV cm^3) of one frame; see hand_object_metrics.
 
-    longest (F,) longest edge of each face; worst (F,) largest lower bound over its vertices
-    of the distance to the object surface; lower (V,) those bounds; hand_inside: some hand
-    vertex is inside the object.
+    verts (V,3), faces (F,3): the sealed hand, lo, hi (3,) its bounds; longest (F,) longest edge of each face; worst
+    (F,) largest lower bound over its vertices of the distance to the object surface;
+    hand_inside: some hand vertex is inside the object.
 
     Every hand point within ``threshold`` of the object surface lies on a face whose vertices
     are all within its longest edge L + threshold of that surface (the "band"); the faces
     that can cross the surface are those within L. With no band face the surfaces neither
-    touch nor cross, and the only remaining overlap is containment of a whole part. Inside
-    tests against the hand cast rays through only the triangles near the points asked
-    (:func:`points_inside_mesh`); distances use a scene of the band's triangles alone (no
-    other face comes within ``threshold`` of the object).
+    touch nor cross, and the only remaining overlap is containment of a whole part.
+    Distances use a scene of the band's triangles alone (no other face comes within
+    ``threshold`` of the object); the points tested against the hand's inside (object
+    vertices, voxel centres) all lie in the hand's box and go in one
+    :func:`points_inside_mesh` call, which casts rays through the triangles near them only.
     """
     contact = np.zeros(len(obj.vertices), bool) if want_contacts else None
     band = np.flatnonzero(worst <= longest + threshold)
-    lo, hi = verts.min(0), verts.max(0)
-    bounds = []
-
-    def inside_hand(points: np.ndarray) -> np.ndarray:
-        if not bounds:
-            bounds.append(triangle_bounds(verts, faces))
-        return points_inside_mesh(verts, faces, points, bounds[0])
-
     if len(band) == 0:
         # no surface within reach: an object component lies wholly inside the hand or not at all
-        maybe = [c for c in obj.components if np.all(obj.vertices[c].min(0) >= lo) and np.all(obj.vertices[c].max(0) <= hi)]
+        fits = np.all((obj.component_bounds[:, 0] >= lo) & (obj.component_bounds[:, 1] <= hi), 1)
+        maybe = [obj.components[k] for k in np.flatnonzero(fits)]
         if not maybe and not hand_inside:
             return contact, False, 0.0
-        held = [c for c, inside in zip(maybe, inside_hand(obj.vertices[[c[0] for c in maybe]])) if inside]
+        cells = _iv_cells(obj, lo, hi, iv_pitch) if iv_pitch is not None else np.zeros((0, 3))
+        inside = points_inside_mesh(verts, faces, np.concatenate([obj.vertices[[c[0] for c in maybe]], cells]))
+        held = [c for c, k in zip(maybe, inside) if k]
         if want_contacts:
             for c in held:
                 contact[c] = True
         collides = hand_inside or bool(held)
-        return contact, collides, (_frame_iv(obj, inside_hand, lo, hi, iv_pitch) if collides and iv_pitch is not None else 0.0)
+        return contact, collides, (int(inside[len(maybe):].sum()) * iv_pitch**3 * 1e6 if collides and iv_pitch else 0.0)
     crossing = band[worst[band] <= longest[band]]
     if hand_inside:
         collides = True
@@ -244,6 +239,7 @@ def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, longest: n
         collides = False
     if not want_contacts and not collides:
         return contact, False, 0.0
+    inner = np.zeros(0, np.int64)
     if want_contacts:
         # a point within threshold of a band face is within threshold + L/sqrt(3) of one of
         # its vertices (no point of a triangle is farther than L/sqrt(3) from all three);
@@ -261,8 +257,13 @@ def _frame(obj: ObjectGeometry, verts: np.ndarray, faces: np.ndarray, longest: n
         if collides:  # object vertices inside the hand touch it too
             inner = _in_box(obj.vertices, lo, hi)
             inner = inner[~contact[inner]]
-            contact[inner[inside_hand(obj.vertices[inner])]] = True
-    return contact, collides, (_frame_iv(obj, inside_hand, lo, hi, iv_pitch) if collides and iv_pitch is not None else 0.0)
+    if not collides:
+        return contact, False, 0.0
+    cells = _iv_cells(obj, lo, hi, iv_pitch) if iv_pitch is not None else np.zeros((0, 3))
+    inside = points_inside_mesh(verts, faces, np.concatenate([obj.vertices[inner], cells]))
+    if want_contacts:
+        contact[inner[inside[:len(inner)]]] = True
+    return contact, True, (int(inside[len(inner):].sum()) * iv_pitch**3 * 1e6 if iv_pitch else 0.0)
 
 
 def hand_object_metrics(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_faces: np.ndarray, *,
@@ -281,6 +282,7 @@ def hand_object_metrics(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_fac
     exact, lower = _signed_distances(obj, verts)
     pd = np.where(np.isnan(exact[:, :n_orig]), 0.0, np.maximum(-exact[:, :n_orig], 0.0)).max(1) * 1e3
     hand_inside = (exact < 0).any(1)
+    box_lo, box_hi = verts.min(1), verts.max(1)
     longest = _longest_edges(verts, *_unique_edges(faces))
     worst = np.maximum(np.maximum(lower[:, faces[:, 0]], lower[:, faces[:, 1]]), lower[:, faces[:, 2]])
     t = len(verts)
@@ -288,7 +290,7 @@ def hand_object_metrics(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_fac
     iv = np.zeros(t) if iv_pitch is not None else None
     collides = np.zeros(t, bool)
     for i in range(t):
-        frame_map, collides[i], volume = _frame(obj, verts[i], faces, longest[i], worst[i], lower[i], bool(hand_inside[i]),
+        frame_map, collides[i], volume = _frame(obj, verts[i], faces, box_lo[i], box_hi[i], longest[i], worst[i], bool(hand_inside[i]),
                                                 contacts, iv_pitch, threshold)
         if contacts:
             maps[i] = frame_map

@@ -31,14 +31,17 @@ def shade_faces(vertices: np.ndarray, faces: np.ndarray, light: np.ndarray,
 
 def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str | Path,
                   views: Sequence[tuple[float, float]] = ((-60.0, -120.0), (60.0, -60.0)),
-                  points: Sequence[np.ndarray | None] | None = None) -> Path:
+                  points: Sequence[np.ndarray | None] | None = None, shared_box: bool = False) -> Path:
     """Draw meshes side by side, one row per view, and write a PNG atomically.
 
     panels: (title, vertices (V,3) metres, faces (F,3)[, face colours (F,3)]); views:
-    (elevation, azimuth) in degrees, one row each; points: optional (K,3) markers per panel.
+    (elevation, azimuth) in degrees, one row each; points: optional (K,3) markers per panel;
+    shared_box: every panel shows the same cube (the union of all panels' bounds), so the
+    frames of a sequence show its motion, instead of each panel framing its own mesh.
     """
     out = Path(out)
     n = len(panels)
+    every = np.concatenate([p[1] for p in panels]) if shared_box else None
     fig = plt.figure(figsize=(3.2 * n, 3.2 * len(views)), dpi=110)
     for row, (elev, azim) in enumerate(views):
         for col, panel in enumerate(panels):
@@ -48,7 +51,8 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
             view_dir = _view_direction(elev, azim)
             light = view_dir + np.array([0.0, 0.0, 0.3])
             light /= np.linalg.norm(light)
-            centre = (v.max(0) + v.min(0)) / 2
+            box = every if shared_box else v
+            centre = (box.max(0) + box.min(0)) / 2
             # painter's order: far faces first
             depth = (v[f].mean(1) - centre) @ view_dir
             order = np.argsort(depth)
@@ -59,7 +63,7 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
             if points is not None and points[col] is not None:
                 p = points[col]
                 ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=6, c="tab:blue", depthshade=False)
-            half = (v.max(0) - v.min(0)).max() / 2
+            half = (box.max(0) - box.min(0)).max() / 2
             for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
                 setter(c - half, c + half)
             ax.set_box_aspect((1, 1, 1))

@@ -8,8 +8,11 @@ import numpy as np
 import torch
 import trimesh
 
-from pipeline.data.grab import LEFT_HAND_IDS, RIGHT_HAND_IDS, iter_grab
+import pandas as pd
+
+from pipeline.data.grab import LEFT_HAND_IDS, RIGHT_HAND_IDS, iter_grab, read_grab_sequence
 from pipeline.data.obman import read_obman_meta
+from pipeline.data.records import DataFormatError
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
 
@@ -66,4 +69,51 @@ def grasp_panels(obman_root: Path, model_path: Path, count: int) -> list:
             out = model(torch.as_tensor(rec.global_orient), torch.as_tensor(rec.hand_pose),
                         betas=torch.as_tensor(rec.betas)[None], transl=torch.as_tensor(rec.transl))
         panels.append((f"{rec.object_name} ({rec.side})", *scene(out.vertices[0].numpy(), model.faces.numpy(), ov, mesh.faces)))
+    return panels
+
+
+def obman_sequence_files(root: Path) -> list[tuple[Path, str]]:
+    """(npz path, acting side) of every kept sequence of an ``obman_seqs`` output folder
+    (``manifest.parquet`` rows with ``written``), in the manifest's order."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such obman_seqs folder")
+    manifest = root / "manifest.parquet"
+    if not manifest.is_file():
+        raise FileNotFoundError(f"{root}: no manifest.parquet (not an obman_seqs output folder)")
+    try:
+        rows = pd.read_parquet(manifest)
+    except (OSError, ValueError) as exc:
+        raise DataFormatError(f"{manifest}: unreadable manifest ({exc})") from None
+    if not {"path", "side", "written"} <= set(rows.columns):
+        raise DataFormatError(f"{manifest}: needs columns path, side, written")
+    return [(root / r["path"], str(r["side"])) for _, r in rows[rows["written"]].iterrows()]
+
+
+def obman_sequence_strip(root: Path, model_path: Path, index: int = 0, frames: int = 6) -> list:
+    """Panels of one synthesized sequence (the ``index``-th kept one of ``root``) at
+    ``frames`` evenly spaced frames from the first to the last: the hand closing in on the
+    object and grasping it, as in the paper's Fig. 4. Panels are (title, vertices (V,3),
+    faces (F,3), face colours (F,3)) in the world frame, metres."""
+    files = obman_sequence_files(root)
+    if not files:
+        raise DataFormatError(f"{root}: no kept sequences to show")
+    if not 0 <= index < len(files):
+        raise DataFormatError(f"{root}: sequence index {index} out of range (0..{len(files) - 1})")
+    if frames < 1:
+        raise DataFormatError(f"frames must be at least 1, got {frames}")
+    path, side = files[index]
+    if not path.is_file():
+        raise FileNotFoundError(f"{root}: manifest lists {path.relative_to(root)}, which is missing")
+    rec = read_grab_sequence(path, side)
+    mesh = trimesh.load(rec.object_mesh, process=False)
+    model = model_with_template(read_hand_model(model_path), rec.hand_template, rec.side)
+    picks = np.unique(np.linspace(0, rec.num_frames - 1, frames).round().astype(int))
+    with torch.no_grad():
+        out = model(torch.as_tensor(rec.global_orient[picks]), torch.as_tensor(rec.hand_pose[picks]),
+                    transl=torch.as_tensor(rec.transl[picks]))
+    panels = []
+    for k, i in enumerate(picks):
+        ov = mesh.vertices @ rec.object_rotation[i].T + rec.object_translation[i]
+        panels.append((f"{rec.name} f{i}", *scene(out.vertices[k].numpy(), model.faces.numpy(), ov, mesh.faces)))
     return panels
