@@ -41,6 +41,16 @@ def _axis_candidates(tri_lo: np.ndarray, tri_hi: np.ndarray, mesh_lo: np.ndarray
     return axis, sign, np.flatnonzero(keep)
 
 
+def ray_directions(axis: int, sign: float) -> np.ndarray:
+    """The three parity ray directions (3,3) (rows, not unit: 1 along ``axis`` times
+    ``sign``, ``_TILT`` across it) used when rays are cast along that axis."""
+    lateral = [b for b in range(3) if b != axis]
+    d = np.zeros((len(_TILT_ANGLES), 3))
+    d[:, axis] = sign
+    d[:, lateral] = _TILT * np.stack([np.cos(_TILT_ANGLES), np.sin(_TILT_ANGLES)], 1)
+    return d
+
+
 def triangle_bounds(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned boxes of a mesh's triangles: vertices (V,3), faces (F,3) -> (lo (F,3), hi (F,3))."""
     a, b, c = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
@@ -67,13 +77,8 @@ def points_inside_mesh(vertices: np.ndarray, faces: np.ndarray, points: np.ndarr
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices[used], dtype=np.float32)),
                         o3d.core.Tensor(np.ascontiguousarray(local.reshape(-1, 3), dtype=np.uint32)))
-    lateral = [b for b in range(3) if b != axis]
     rays = np.empty((len(_TILT_ANGLES), len(points), 6), np.float32)
     rays[:, :, :3] = points
-    for k, angle in enumerate(_TILT_ANGLES):
-        d = np.zeros(3)
-        d[axis] = sign
-        d[lateral] = _TILT * np.array([np.cos(angle), np.sin(angle)])
-        rays[k, :, 3:] = d
+    rays[:, :, 3:] = ray_directions(axis, sign)[:, None]
     hits = scene.count_intersections(o3d.core.Tensor(rays.reshape(-1, 6))).numpy().reshape(len(_TILT_ANGLES), -1)
     return (hits % 2 == 1).sum(0) >= 2
