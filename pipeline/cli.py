@@ -154,6 +154,13 @@ def cmd_bench_metrics(args: argparse.Namespace) -> int:
     from pipeline.evaluation.bench import run_metric_benchmark
 
     run_metric_benchmark(args.model, frames=args.frames, iv_pitch=args.iv_pitch)
+    if args.against:
+        from pipeline.evaluation.bench import BenchError, compare_with_revision
+
+        try:
+            compare_with_revision(args.against, args.model, frames=args.frames, iv_pitch=args.iv_pitch)
+        except BenchError as exc:
+            raise SystemExit(f"gears: error: {exc}") from None
     return 0
 
 
@@ -218,6 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--model", default="data/hand/open_hand_right.pkl", help="MANO-format hand model")
     bm.add_argument("--frames", type=int, default=40)
     bm.add_argument("--iv-pitch", type=float, default=0.005)
+    bm.add_argument("--against", metavar="REV", help="also time the metrics code of this git revision (e.g. main) "
+                                                     "against this tree, interleaved, and print the ratio")
     bm.set_defaults(func=cmd_bench_metrics)
     return parser
 

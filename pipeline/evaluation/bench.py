@@ -8,6 +8,9 @@ up to 4 mm in, as in a grasping sequence.
 
 from __future__ import annotations
 
+import importlib.util
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -15,6 +18,7 @@ import numpy as np
 import torch
 import trimesh
 
+from pipeline.evaluation import metrics as current_metrics
 from pipeline.evaluation.metrics import (ObjectGeometry, contact_iou_pct, contact_maps, evaluate_sequence,
                                          intersection_volume_cm3, mpjpe_mm, penetration_depth_mm, to_object_frame)
 from pipeline.geometry.rotations import axis_angle_to_matrix
@@ -97,3 +101,65 @@ def run_metric_benchmark(model_path: str | Path = "data/hand/open_hand_right.pkl
     mean_all = float(np.mean([r["all"] for r in results.values()]))
     print(f"  all four, mean over objects: {mean_all:.2f} ms/frame")
     return results
+
+
+class BenchError(ValueError):
+    """A benchmark cannot run as asked (the message says why)."""
+
+
+def metrics_at_revision(rev: str, repo: str | Path = "."):
+    """pipeline/evaluation/metrics.py as of git revision ``rev``, loaded as a separate module
+    (its own imports resolve to the current tree): the previous code path, for timing only."""
+    try:
+        source = subprocess.run(["git", "-C", str(repo), "show", f"{rev}:pipeline/evaluation/metrics.py"],
+                                check=True, capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", "") or str(exc)
+        raise BenchError(f"git show {rev}:pipeline/evaluation/metrics.py failed: {detail.strip()}") from None
+    name = "metrics_at_" + "".join(c if c.isalnum() else "_" for c in rev)
+    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None))
+    sys.modules[name] = module  # dataclasses look their module up there
+    exec(compile(source, f"{rev}:pipeline/evaluation/metrics.py", "exec"), module.__dict__)
+    return module
+
+
+def compare_with_revision(rev: str, model_path: str | Path = "data/hand/open_hand_right.pkl", frames: int = 40,
+                          repeats: int = 3, iv_pitch: float = 0.005) -> dict[str, dict[str, float]]:
+    """All four metrics (evaluate_sequence), ms/frame, of the code at ``rev`` and of the
+    current code on the bench sequences, interleaved run by run (so both see the same load);
+    checks that both give the same per-frame results. Prints and returns old, new, ratio."""
+    old = metrics_at_revision(rev)
+    torch.set_num_threads(1)
+    model = HandModel(read_hand_model(model_path), dtype=torch.float64)
+    faces = model.faces.numpy()
+    rows = {}
+    print(f"all four metrics, ms per frame: {rev} vs this tree (median of {repeats} interleaved runs)")
+    for name, mesh in bench_objects().items():
+        pred_v, pred_j = _approach(model, mesh, frames, seed=0)
+        gt_v, gt_j = _approach(model, mesh, frames, seed=1)
+        rot = axis_angle_to_matrix(np.tile([0.0, 0.0, 0.3], (frames, 1)))
+        zero = np.zeros((frames, 3))
+        pred_w = np.einsum("tij,tvj->tvi", rot, pred_v)
+        gt_w = np.einsum("tij,tvj->tvi", rot, gt_v)
+        runs, results = {}, {}
+        for tag, mod in (("old", old), ("new", current_metrics)):
+            obj = mod.ObjectGeometry.from_mesh(mesh)
+            obj.voxel_occupancy(iv_pitch)
+            runs[tag] = (lambda m=mod, o=obj: m.evaluate_sequence(pred_w, gt_w, pred_j, gt_j, faces, o, rot, zero, iv_pitch))
+            results[tag] = runs[tag]()
+        for key in ("pd_mm_per_frame", "iv_cm3_per_frame", "ciou_pct_per_frame", "collides_per_frame"):
+            if not np.allclose(results["old"][key], results["new"][key], equal_nan=True):
+                raise BenchError(f"{name}: {key} differs between {rev} and this tree")
+        times = {"old": [], "new": []}
+        for _ in range(repeats):
+            for tag in ("old", "new"):
+                start = time.perf_counter()
+                runs[tag]()
+                times[tag].append((time.perf_counter() - start) / frames * 1e3)
+        o, n = float(np.median(times["old"])), float(np.median(times["new"]))
+        rows[name] = {"old": o, "new": n, "ratio": o / n}
+        print(f"  {name:9s} {rev} {o:6.2f}   now {n:6.2f}   ratio {o / n:4.2f}   (same per-frame results)")
+    o = float(np.mean([r["old"] for r in rows.values()]))
+    n = float(np.mean([r["new"] for r in rows.values()]))
+    print(f"  mean over objects: {rev} {o:.2f}   now {n:.2f}   ratio {o / n:.2f}")
+    return rows
