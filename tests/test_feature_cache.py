@@ -139,14 +139,22 @@ def test_dataset_windows_rebuild_the_sensor_points(caches):
 
 
 def test_dataset_memory_does_not_grow_with_the_dataset(caches):
-    out, _, _ = caches
-    ds = WindowDataset(out / "frames", out / "cube", ("train",), cache_size=2)
-    peaks = []
-    for repeats in (1, 4):
+    out, table, _ = caches
+    assert len(table) >= 3
+
+    def peak_reading(windows):
+        ds = WindowDataset(out / "frames", out / "cube", ("train",), cache_size=1)
+        keep = np.isin(ds.windows[:, 0], windows)
+        ds.windows = ds.windows[keep]
         tracemalloc.start()
-        for _ in range(repeats):
-            for i in range(len(ds)):
-                ds[i]
-        peaks.append(tracemalloc.get_traced_memory()[1])
+        for i in range(len(ds)):
+            ds[i]
+        peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    assert peaks[1] < 1.2 * peaks[0]
+        return peak, len(ds)
+
+    one, n_one = peak_reading([0])
+    every, n_all = peak_reading(list(range(len(table))))
+    assert n_all > 2 * n_one
+    # a reader that kept what it read would hold every segment: here the peak is one segment's
+    assert every < 1.5 * one
