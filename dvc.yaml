@@ -83,6 +83,7 @@ stages:
       - pipeline/data/frames_build.py
       - pipeline/data/feature_cache.py
       - pipeline/data/grab.py
+      - pipeline/data/intercap.py
       - pipeline/data/records.py
       - pipeline/geometry/sensors.py
       - pipeline/geometry/rotations.py

@@ -14,10 +14,12 @@ hand_model:
   seed: 0
 
 data:
-  # where the MoCap comes from: synthetic (generated, the default) | grab (your GRAB copy)
+  # where the MoCap comes from: synthetic (generated, the default) | grab (your GRAB copy) |
+  # intercap (your InterCap copy; needs smplx_model_dir)
   source: synthetic
-  root: data/raw_mocap    # with source: grab, the GRAB root (holding grab/ and tools/)
+  root: data/raw_mocap    # grab: the GRAB root (holding grab/, tools/); intercap: the root holding Res/, objs/
   skip_bad: false         # true: report a bad file and go on with the rest
+  smplx_model_dir: null   # source intercap: the folder of SMPLX_{MALE,FEMALE,NEUTRAL}.npz (licensed)
 
 objects:
   source: grab            # grab (from myosuite; primitives if absent) | primitives | folder

@@ -8,10 +8,8 @@ import sys
 from pathlib import Path
 
 from pipeline.atomic import atomic_write_text
-from pipeline.data.feature_cache import CacheError
+from pipeline.errors import run_command
 from pipeline.data.records import DataFormatError
-from pipeline.hand.model_file import HandModelFileError
-from pipeline.safe_pickle import UnsafePickleError
 
 
 def _hand_data(model: str | None):
@@ -285,26 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except Exception as exc:
-        if not isinstance(exc, _user_errors()):
-            raise
-        print(f"gears: error: {exc}", file=sys.stderr)
-        return 2
-
-
-def _user_errors() -> tuple[type[Exception], ...]:
-    """Errors about the user's inputs, printed on one line (exit 2). The model's error types
-    are imported only when torch is already loaded, so other commands start fast."""
-    errors: tuple[type[Exception], ...] = (HandModelFileError, UnsafePickleError, FileNotFoundError,
-                                           DataFormatError, CacheError)
-    if "torch" in sys.modules:
-        from model.fit_mano import FitInputError
-        from model.model_io import ModelFileError
-
-        errors += (ModelFileError, FitInputError)
-    return errors
+    return run_command(lambda: args.func(args), "gears")
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from pipeline.atomic import atomic_write_text
 from pipeline.data.sensor_cache import CubeParams, build_cube, rest_hand_center
 from pipeline.hand.layer import load_hand_model
 from pipeline.params import dataclass_params, load_params, section
+from pipeline.errors import run_command
 
 FRAMES_DIR = Path("data/frames")
 OUT_DIR = Path("data/cube")
@@ -55,4 +56,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.cube"))

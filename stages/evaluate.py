@@ -20,6 +20,7 @@ from model.scoring import render_sequences, score_split, summary
 from pipeline.atomic import atomic_dir, atomic_write_text
 from pipeline.hand.model_file import read_hand_model
 from pipeline.params import dataclass_params, load_params, section
+from pipeline.errors import run_command
 
 FRAMES_DIR = Path("data/frames")
 FITS_DIR = Path("data/fits")
@@ -59,4 +60,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.evaluate"))

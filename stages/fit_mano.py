@@ -23,6 +23,7 @@ from pipeline.atomic import atomic_dir, atomic_write_text
 from pipeline.data.feature_cache import CacheError
 from pipeline.hand.layer import load_hand_model
 from pipeline.params import load_params, section
+from pipeline.errors import run_command
 
 FRAMES_DIR = Path("data/frames")
 PRED_DIR = Path("data/predictions")
@@ -58,4 +59,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.fit_mano"))

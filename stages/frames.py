@@ -17,6 +17,7 @@ from pipeline.atomic import atomic_write_text
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
 from pipeline.params import dataclass_params, load_params, section
+from pipeline.errors import run_command
 
 OUT_DIR = Path("data/frames")
 METRICS = Path("metrics/frames.json")
@@ -24,12 +25,13 @@ log = logging.getLogger("stages.frames")
 
 
 def mocap_root(data: dict) -> str:
+    """The MoCap root of ``data.source``: synthetic -> data/raw_mocap; grab, intercap -> data.root."""
     source = data.get("source", "synthetic")
     if source == "synthetic":
         return "data/raw_mocap"
-    if source == "grab":
+    if source in ("grab", "intercap"):
         return str(data["root"])
-    raise SystemExit(f"params.yaml: data.source must be synthetic or grab, got {source!r}")
+    raise SystemExit(f"params.yaml: data.source must be synthetic, grab or intercap, got {source!r}")
 
 
 def main() -> int:
@@ -43,7 +45,8 @@ def main() -> int:
     start = time.perf_counter()
     roots = {mocap_root(data): "mocap", **{r: "obman" for r in obman_roots}}
     table = build_frames(roots, section(params, "hand")["model_path"], OUT_DIR,
-                         frame_params, workers, skip_bad=bool(data.get("skip_bad", False)))
+                         frame_params, workers, skip_bad=bool(data.get("skip_bad", False)),
+                         smplx_model_dir=data.get("smplx_model_dir"))
     summary = {"segments": int(len(table)), "frames": int(table["frames"].sum()),
                "per_split": {k: int(v) for k, v in table.groupby("split")["frames"].sum().items()},
                "segments_per_split": {k: int(v) for k, v in table["split"].value_counts().items()},
@@ -56,4 +59,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.frames"))

@@ -16,6 +16,7 @@ from pipeline.hand.model_file import write_hand_model
 from pipeline.hand.open_hand.build import OpenHandParams, build_open_hand
 from pipeline.hand.open_hand.export import hand_summary, render_hand, write_summary
 from pipeline.params import dataclass_params, load_params, section
+from pipeline.errors import run_command
 
 OUT_DIR = Path("data/hand")
 MODEL_FILE = OUT_DIR / "open_hand_right.pkl"
@@ -41,4 +42,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.hand_model"))

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from pipeline.data.objects import folder_objects, grab_objects, primitive_objects, write_library
 from pipeline.params import load_params, section
+from pipeline.errors import run_command
 
 OUT_DIR = Path("data/objects")
 log = logging.getLogger("stages.objects")
@@ -41,4 +42,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.objects"))

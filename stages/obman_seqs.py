@@ -15,6 +15,7 @@ from pathlib import Path
 from pipeline.atomic import atomic_path, atomic_write_text
 from pipeline.data.synth.obman_seqs import ObmanSeqParams, synthesize_obman_sequences
 from pipeline.params import dataclass_params, load_params, section
+from pipeline.errors import run_command
 
 OUT_DIR = Path("data/obman_seqs")
 METRICS = Path("metrics/obman_seqs.json")
@@ -42,4 +43,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.obman_seqs"))

@@ -24,6 +24,7 @@ from model.predictions import predict_split
 from pipeline.atomic import atomic_dir, atomic_write_text
 from pipeline.hand.layer import load_hand_model
 from pipeline.params import load_params, section
+from pipeline.errors import run_command
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")
@@ -60,4 +61,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.predict"))

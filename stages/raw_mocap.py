@@ -19,8 +19,10 @@ import pandas as pd
 
 from pipeline.atomic import atomic_path, atomic_write_text
 from pipeline.data.grab import iter_grab
+from pipeline.data.intercap import read_intercap_sequence
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
 from pipeline.params import dataclass_params, load_params, section
+from pipeline.errors import run_command
 
 OUT_DIR = Path("data/raw_mocap")
 METRICS = Path("metrics/raw_mocap.json")
@@ -59,9 +61,18 @@ def main() -> int:
                              for r in records])
         summary = {"source": "grab", "root": str(data["root"]), "records": len(records),
                    "seconds": round(time.perf_counter() - start, 1)}
+    elif source == "intercap":
+        files = sorted(Path(data["root"]).glob("Res/*/*/*/res.pkl"))
+        if not files:
+            raise FileNotFoundError(f"{data['root']}: no InterCap sequences under Res/<sub>/<obj>/<seg>/res.pkl")
+        records = [read_intercap_sequence(f, data.get("smplx_model_dir"), "right",
+                                          hand_model_path=section(params, "hand")["model_path"]) for f in files]
+        rows = pd.DataFrame([{"path": str(f), "side": "right", "object": r.object_name, "frames": r.num_frames}
+                             for f, r in zip(files, records)])
+        summary = {"source": "intercap", "root": str(data["root"]), "records": len(records),
+                   "seconds": round(time.perf_counter() - start, 1)}
     else:
-        raise SystemExit(f"params.yaml: data.source must be synthetic or grab, got {source!r}"
-                         + (" (InterCap: read it with pipeline.data.intercap; it needs SMPL-X)" if source == "intercap" else ""))
+        raise SystemExit(f"params.yaml: data.source must be synthetic, grab or intercap, got {source!r}")
     with atomic_path(OUT_DIR / "manifest.parquet") as tmp:
         rows.to_parquet(tmp, index=False)
     atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
@@ -70,4 +81,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.raw_mocap"))

@@ -15,6 +15,7 @@ from pathlib import Path
 from pipeline.atomic import atomic_write_text
 from pipeline.data.synth.static import StaticGraspParams, synthesize_static_grasps
 from pipeline.params import dataclass_params, load_params, section
+from pipeline.errors import run_command
 
 OUT_DIR = Path("data/static_grasps")
 METRICS = Path("metrics/static_grasps.json")
@@ -38,4 +39,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_command(main, "stages.static_grasps"))

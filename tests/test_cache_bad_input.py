@@ -75,3 +75,40 @@ def test_a_failed_write_leaves_the_previous_output_in_place(tmp_path):
             raise RuntimeError("killed")
     assert (out / "a.parquet").read_text() == "first"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cube"]
+
+
+def test_an_intercap_root_without_smplx_stops_the_frames_stage_with_one_line(tmp_path, open_hand_path):
+    import os
+    import pickle
+    import subprocess
+    import sys
+
+    import yaml
+
+    from pipeline.data.intercap import ModelRequiredError
+
+    res = tmp_path / "InterCap" / "Res" / "01" / "03" / "Seg_0" / "res.pkl"
+    res.parent.mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    res.write_bytes(pickle.dumps({k: rng.normal(size=(5, w)) for k, w in
+                                  (("betas", 10), ("transl", 3), ("global_orient", 3), ("body_pose", 63),
+                                   ("left_hand_pose", 12), ("right_hand_pose", 12), ("ob_pose", 3),
+                                   ("ob_trans", 3))}, protocol=2))
+    with pytest.raises(ModelRequiredError, match="SMPL-X"):
+        build_frames({str(tmp_path / "InterCap"): "mocap"}, open_hand_path, tmp_path / "frames", FrameParams(),
+                     workers=1)
+    # the stage itself: one line naming the file, exit status 2, no traceback
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    params["hand"]["model_path"] = str(open_hand_path)
+    params["data"].update(source="intercap", root=str(tmp_path / "InterCap"))
+    params["frames"].update(workers=1, obman_roots=[])
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "params.yaml").write_text(yaml.safe_dump(params))
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    run = subprocess.run([sys.executable, "-m", "stages.frames"], cwd=work, env=env, capture_output=True, text=True)
+    assert run.returncode == 2
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("stages.frames: error:") and str(res) in last and "SMPL-X" in last
+    assert "Traceback" not in run.stderr

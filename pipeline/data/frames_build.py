@@ -1,8 +1,10 @@
 """Building the frames cache from dataset roots: list records, canonicalize in parallel, write.
 
-A root is a GRAB-layout tree (``grab/s*/*.npz`` + ``tools/``): the user's GRAB, the
-synthetic MoCap, or the synthesized ObMan sequences. Each file is read once per requested
-hand through :func:`pipeline.data.grab.read_grab_sequence`.
+A root is a GRAB-layout tree (``grab/s*/*.npz`` + ``tools/``: the user's GRAB, the
+synthetic MoCap, or the synthesized ObMan sequences), read through
+:func:`pipeline.data.grab.read_grab_sequence`, or an InterCap tree (``Res/`` + ``objs/``),
+read through :func:`pipeline.data.intercap.read_intercap_sequence` (which needs SMPL-X).
+Each file is read once per requested hand.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import write_frames
 from pipeline.data.frames import FrameParams, SurfaceQuery, canonical_segments
 from pipeline.data.grab import read_grab_sequence
+from pipeline.data.intercap import read_intercap_sequence
 from pipeline.data.records import DataFormatError
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import map_jobs
@@ -35,26 +38,47 @@ class _Context:
     hand_model_path: str
     params: FrameParams
     skip_bad: bool
+    smplx_model_dir: str | None = None
 
 
-def list_sequence_files(roots: dict[str, str]) -> list[tuple[Path, str]]:
-    """(file, origin) of every ``grab/s*/*.npz`` under each root (root -> origin)."""
+LAYOUTS = {"grab": "grab/s*/*.npz", "intercap": "Res/*/*/*/res.pkl"}
+
+
+def root_layout(root: str | Path) -> str:
+    """'grab' for a GRAB-layout root (``grab/``), 'intercap' for InterCap's (``Res/``)."""
+    root = Path(root)
+    if (root / "Res").is_dir():
+        return "intercap"
+    return "grab"
+
+
+def list_sequence_files(roots: dict[str, str]) -> list[tuple[Path, str, str]]:
+    """(file, origin, layout) of every sequence under each root (root -> origin): GRAB's
+    ``grab/s*/*.npz`` or InterCap's ``Res/<sub>/<obj>/<seg>/res.pkl``."""
     files = []
     for root, origin in roots.items():
-        found = sorted(Path(root).glob("grab/s*/*.npz"))
+        layout = root_layout(root)
+        found = sorted(Path(root).glob(LAYOUTS[layout]))
         if not found:
-            raise FileNotFoundError(f"{root}: no sequences under grab/s*/*.npz")
-        files += [(f, origin) for f in found]
+            raise FileNotFoundError(f"{root}: no sequences under {LAYOUTS['grab']} or {LAYOUTS['intercap']}")
+        files += [(f, origin, layout) for f in found]
     return files
 
 
-def _segments_of_file(ctx: _Context, job: tuple[Path, str]) -> list:
-    path, origin = job
+def _read(ctx: _Context, path: Path, layout: str, side: str):
+    if layout == "intercap":
+        return read_intercap_sequence(path, ctx.smplx_model_dir, side, hand_model_path=ctx.hand_model_path)
+    return read_grab_sequence(path, side)
+
+
+def _segments_of_file(ctx: _Context, job: tuple[Path, str, str]) -> list:
+    path, origin, layout = job
     model_data = read_hand_model(ctx.hand_model_path)
     out, surface = [], None
-    for side in _sides_in_file(path, ctx.params.sides):
+    sides = _sides_in_file(path, ctx.params.sides) if layout == "grab" else ctx.params.sides
+    for side in sides:
         try:
-            record = read_grab_sequence(path, side)
+            record = _read(ctx, path, layout, side)
             if surface is None:
                 surface = SurfaceQuery(trimesh.load(record.object_mesh, process=False, force="mesh"))
             out += [(dataclasses.replace(seg, origin=origin), str(record.object_mesh))
@@ -88,11 +112,12 @@ def _mesh_digest(path: Path) -> str:
 
 
 def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: str | Path,
-                 params: FrameParams, workers: int, skip_bad: bool = False):
+                 params: FrameParams, workers: int, skip_bad: bool = False,
+                 smplx_model_dir: str | Path | None = None):
     """Canonicalize every sequence under ``roots`` (root -> origin: "mocap" | "obman") into ``out_dir`` (see
     :mod:`pipeline.data.feature_cache`); returns the sequences table."""
     files = list_sequence_files(roots)
-    ctx = _Context(str(hand_model_path), params, skip_bad)
+    ctx = _Context(str(hand_model_path), params, skip_bad, None if smplx_model_dir is None else str(smplx_model_dir))
     results = map_jobs(functools.partial(_segments_of_file, ctx), files, workers, "frames", "file",
                        [1] * len(files))
     segments, meshes, digests = [], {}, {}
