@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import open3d.core as o3c
-import torch
 
 MIRROR = np.array([-1.0, 1.0, 1.0])
 
@@ -208,18 +207,17 @@ def points_in_frame(obj_points: np.ndarray, obj_normals: np.ndarray, indices: np
     extra = (1,) * (len(lead) - 1)
     ro = np.broadcast_to(object_rot.reshape((object_rot.shape[0],) + extra + (3, 3)), lead + (3, 3))
     to = np.broadcast_to(object_transl.reshape((object_transl.shape[0],) + extra + (3,)), lead + (3,))
-    # combined rotation frame_rot.T @ R_o and offset frame_rot.T (t_o - frame_pos), as batched matmuls
+    # combined rotation frame_rot.T @ R_o and offset frame_rot.T (t_o - frame_pos), as batched
+    # matmuls over (T*...) small matrices (numpy's matmul; torch's bmm is slower at these sizes)
     dtype = obj_points.dtype
-    tdtype = torch.float32 if dtype == np.float32 else torch.float64
-    f_t = torch.from_numpy(np.array(np.swapaxes(frame_rot, -1, -2), dtype=np.float64)).reshape(-1, 3, 3)
-    rot = f_t @ torch.from_numpy(np.array(ro, dtype=np.float64)).reshape(-1, 3, 3)
-    off = (f_t @ torch.from_numpy(np.array(to - frame_pos, dtype=np.float64)).reshape(-1, 3, 1))[..., 0]
-    rot, off = rot.to(tdtype), off.to(tdtype)
-    p = torch.from_numpy(np.ascontiguousarray(obj_points[safe], dtype=dtype)).reshape(len(rot), -1, 3)
-    nrm = torch.from_numpy(np.ascontiguousarray(obj_normals[safe], dtype=dtype)).reshape(len(rot), -1, 3)
-    rot_t = rot.transpose(1, 2)
-    pts = torch.baddbmm(off[:, None, :], p, rot_t).numpy().reshape(indices.shape + (3,))
-    nms = torch.bmm(nrm, rot_t).numpy().reshape(indices.shape + (3,))
+    f_t = np.swapaxes(frame_rot, -1, -2).reshape(-1, 3, 3).astype(np.float64)
+    rot = f_t @ ro.reshape(-1, 3, 3)
+    off = (f_t @ (to - frame_pos).reshape(-1, 3, 1))[..., 0]
+    rot_t = np.swapaxes(rot, 1, 2).astype(dtype)
+    p = obj_points[safe].reshape(len(rot), -1, 3)
+    nrm = obj_normals[safe].reshape(len(rot), -1, 3)
+    pts = (p @ rot_t + off.astype(dtype)[:, None, :]).reshape(indices.shape + (3,))
+    nms = (nrm @ rot_t).reshape(indices.shape + (3,))
     out = np.concatenate([pts, nms], -1)
     out[indices < 0] = 0.0
     return out
