@@ -114,3 +114,112 @@ stages:
     metrics:
       - metrics/cube.json:
           cache: false
+  train_init:
+    cmd: python -m stages.train_init
+    deps:
+      - stages/train_init.py
+      - data/frames
+      - data/cube
+      - model/training.py
+      - model/train.py
+      - model/dataset.py
+      - model/init_net.py
+      - model/pointnet.py
+      - model/losses.py
+      - model/profiles.py
+      - model/model_io.py
+      - pipeline/data/feature_cache.py
+      - pipeline/geometry/sensors.py
+    params:
+      - train_init
+    outs:
+      - models/init.pt
+    metrics:
+      - metrics/train_init.json:
+          cache: false
+      - dvclive/train_init/metrics.json:
+          cache: false
+    plots:
+      - dvclive/train_init/plots/metrics:
+          x: step
+          cache: false
+  init_joints:
+    cmd: python -m stages.init_joints
+    deps:
+      - stages/init_joints.py
+      - models/init.pt
+      - data/frames
+      - data/cube
+      - model/init_joints.py
+      - model/training.py
+      - model/train.py
+      - model/dataset.py
+      - model/init_net.py
+      - model/pointnet.py
+      - model/model_io.py
+      - pipeline/data/feature_cache.py
+      - pipeline/geometry/sensors.py
+    params:
+      - init_joints
+      - train_init
+    outs:
+      - data/init_joints
+    metrics:
+      - metrics/init_joints.json:
+          cache: false
+  sphere:
+    cmd: python -m stages.sphere
+    deps:
+      - stages/sphere.py
+      - data/frames
+      - data/cube/objects.parquet
+      - data/init_joints
+      - ${hand.model_path}
+      - pipeline/data/sensor_cache.py
+      - pipeline/data/feature_cache.py
+      - pipeline/geometry/sensors.py
+      - pipeline/hand
+      - pipeline/parallel.py
+      - model/disp_net.py
+    params:
+      - hand.model_path
+      - sensor.sphere
+    outs:
+      - data/sphere
+    metrics:
+      - metrics/sphere.json:
+          cache: false
+  train_disp:
+    cmd: python -m stages.train_disp
+    deps:
+      - stages/train_disp.py
+      - data/frames
+      - data/cube
+      - data/sphere
+      - ${hand.model_path}
+      - model/training.py
+      - model/train.py
+      - model/dataset.py
+      - model/disp_net.py
+      - model/pointnet.py
+      - model/losses.py
+      - model/profiles.py
+      - model/model_io.py
+      - pipeline/data/feature_cache.py
+      - pipeline/data/sensor_cache.py
+      - pipeline/geometry/sensors.py
+      - pipeline/hand
+    params:
+      - hand.model_path
+      - train_disp
+    outs:
+      - models/disp.pt
+    metrics:
+      - metrics/train_disp.json:
+          cache: false
+      - dvclive/train_disp/metrics.json:
+          cache: false
+    plots:
+      - dvclive/train_disp/plots/metrics:
+          x: step
+          cache: false

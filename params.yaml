@@ -63,6 +63,56 @@ sensor:
     sample_points: 8192    # dense surface sample per object the sensors index (KD-tree)
     seed: 0
     workers: 2
-  sphere:
-    radius: 0.025          # m; 0 disables the joint-local features
-    k: 300                 # points kept per joint (a random subset of those within the radius)
+  sphere:                  # the sphere sensor at the initialized joints (stage `sphere`)
+    radius: 0.025          # m (the paper); 0 disables the joint-local features (Table 3: r = 0)
+    k: 64                  # points kept per joint (a random subset of those within the radius); paper: 300
+    seed: 0
+    workers: 2
+
+# Training. The defaults are a CPU profile: the four stages below take about 10 min on this
+# 2-core machine. Paper scale (a GPU; the published code): profile: paper, epochs: 500,
+# batch_size: 16, lr: 5e-4, t0: 50, eta_min: 5e-5, cube_points: 2000, sensor.sphere.k: 300,
+# train_init.stride: 15, threads: 0 (torch's default).
+train_init:
+  profile: default         # network sizes (model/profiles.py): default (CPU) | paper
+  epochs: 5
+  batch_size: 32           # windows per step
+  lr: 0.002
+  t0: 5                    # cosine warm-restart period (epochs)
+  eta_min: 0.00005
+  seed: 0
+  cube_points: 128         # of the 2000 cached cube samples per frame (paper: 2000)
+  use_synthetic: true      # false: leave out the synthesized ObMan sequences (Table 3)
+  window: 10               # the initializer is per frame: short windows = more varied batches (paper: 30)
+  stride: 10               # non-overlapping: each frame once an epoch (paper: 15)
+  threads: 1               # torch threads (on a shared 2-core box 1 is faster than 2; model/bench.py)
+  workers: 0               # DataLoader processes
+  cache_segments: 256      # decoded segments kept in memory (~60 KB each here)
+
+init_joints:
+  train_mode: noise        # noise | kfold | none: how the train split's joints are made test-like (README)
+  folds: 3                 # kfold: models trained on the other folds' objects predict each fold
+  seed: 0
+  chunk_frames: 512
+  threads: 1
+
+train_disp:
+  enabled: true            # false: no displacement network (Table 3: w/o displacement)
+  profile: default         # default (CPU: d=64, 1 block) | paper (d=256, 4 heads, 2 blocks)
+  use_attention: true      # false: per-token MLP layers instead of attention (Table 3)
+  epochs: 4
+  batch_size: 16
+  lr: 0.001
+  t0: 4
+  eta_min: 0.00005
+  seed: 0
+  use_synthetic: true
+  window: 30
+  stride: 15
+  threads: 1
+  workers: 0
+  cache_segments: 256      # decoded segments kept in memory (~650 KB each at k = 64)
+
+predict:                   # read by the predict / evaluate stages (not part of training)
+  iterations: 1            # >1: iterative refinement -- rerun the sphere sensor at the refined joints
+                           # and the displacement network on them (Table 3: iterative)

@@ -49,13 +49,20 @@ class WindowDataset(Dataset):
     frames_dir, cube_dir: the frames and cube caches; sphere_dir: a sphere cache (optional;
     ``sphere_k`` its K); include_synthetic: keep the synthesized ObMan segments (origin
     ``obman``); cube_points: use only the first n of the stored cube samples (they are in
-    random order, so this is a random subset); cache_size: row groups kept per instance.
+    random order, so this is a random subset); cache_size: segments kept decoded per
+    instance (least recently used first out; a segment of T frames holds about
+    T x (4 cube_points + 1.4 KB) bytes, plus 21 x (4 K + 50) with a sphere cache);
+    objects: keep only the segments of these objects (None: all); with_cube: False leaves
+    the cube out of the items (the displacement network does not read it).
+
+    ``segment_item(i, start, length)`` reads frames of one whole segment (row ``i`` of
+    ``sequences``) in the same item layout, for per-segment inference.
     """
 
     def __init__(self, frames_dir: str | Path, cube_dir: str | Path, splits: tuple[str, ...] = ("train",),
                  window: int = 30, stride: int = 15, include_synthetic: bool = True,
                  cube_points: int | None = None, sphere_dir: str | Path | None = None, sphere_k: int | None = None,
-                 cache_size: int = 8) -> None:
+                 cache_size: int = 8, objects: tuple[str, ...] | None = None, with_cube: bool = True) -> None:
         self.frames_dir, self.cube_dir = Path(frames_dir), Path(cube_dir)
         self.sphere_dir = None if sphere_dir is None else Path(sphere_dir)
         self.window, self.cube_points, self.cache_size = window, cube_points, cache_size
@@ -63,6 +70,9 @@ class WindowDataset(Dataset):
         keep = seqs["split"].isin(list(splits))
         if not include_synthetic and "origin" in seqs:
             keep &= seqs["origin"] != "obman"
+        if objects is not None:
+            keep &= seqs["object"].isin(list(objects))
+        self.with_cube = with_cube
         self.sequences = seqs[keep].reset_index(drop=True)
         for f in self.sequences["file"].unique():
             check_schema(self.frames_dir / f, "frames")
@@ -89,22 +99,27 @@ class WindowDataset(Dataset):
         seq = self.sequences.iloc[i]
         file, rg = seq["file"], int(seq["row_group"])
         frames = read_row_group(self.frames_dir / file, rg, FRAME_COLS + ["sequence"])
-        cube = read_row_group(self.cube_dir / file, rg, ["sequence", "cube_idx", "cube_valid"])
-        tables = [frames, cube]
+        sensors = {}
+        if self.with_cube:
+            sensors["cube"] = read_row_group(self.cube_dir / file, rg, ["sequence", "cube_idx", "cube_valid"])
         if self.sphere_dir is not None:
-            tables.append(read_row_group(self.sphere_dir / file, rg))
-        for t in tables[1:]:
+            sensors["sphere"] = read_row_group(self.sphere_dir / file, rg)
+        for t in sensors.values():
             if len(t) != len(frames) or t.column("sequence")[0].as_py() != seq["sequence"]:
                 raise CacheError(f"{file}: row group {rg} of the sensor cache does not match the frames "
                                  f"(rerun the stages after frames)")
         n = len(frames)
         data = {name: column_array(frames, name) for name in FRAME_COLS}
-        data["cube_idx"] = column_array(cube, "cube_idx", np.int64)
-        data["cube_valid"] = cube.column("cube_valid").to_numpy(zero_copy_only=False)
+        if self.with_cube:
+            cube_idx = column_array(sensors["cube"], "cube_idx", np.int32)
+            data["cube_idx"] = cube_idx[:, : self.cube_points].copy() if self.cube_points else cube_idx
+            data["cube_valid"] = sensors["cube"].column("cube_valid").to_numpy(zero_copy_only=False)
         if self.sphere_dir is not None:
-            data["sphere_idx"], data["sphere_count"] = unpack_sphere(tables[2], self.sphere_k)
-            data["sensor_joints"] = column_array(tables[2], "sensor_joints").reshape(n, 21, 3)
-            data["sensor_rot"] = column_array(tables[2], "sensor_rot").reshape(n, 21, 3, 3)
+            sphere = sensors["sphere"]
+            sphere_idx, data["sphere_count"] = unpack_sphere(sphere, self.sphere_k)
+            data["sphere_idx"] = sphere_idx.astype(np.int32)
+            data["sensor_joints"] = column_array(sphere, "sensor_joints").reshape(n, 21, 3)
+            data["sensor_rot"] = column_array(sphere, "sensor_rot").reshape(n, 21, 3, 3)
         data["object"], data["mirrored"] = str(seq["object"]), bool(seq["mirrored"])
         self._cache[i] = data
         while len(self._cache) > self.cache_size:
@@ -113,9 +128,19 @@ class WindowDataset(Dataset):
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
         i, start = (int(v) for v in self.windows[item])
+        return self.segment_item(i, start, self.window)
+
+    def segment_item(self, i: int, start: int = 0, length: int | None = None) -> dict[str, torch.Tensor]:
+        """Frames ``start .. start+length`` (default: to the end) of segment ``i`` (a row of
+        ``sequences``), as an item with T = the number of frames read."""
         d = self._segment(i)
-        sl = slice(start, start + self.window)
-        t = self.window
+        n = int(self.sequences["frames"].iloc[i])
+        length = n - start if length is None else length
+        if start < 0 or length <= 0 or start + length > n:
+            raise ValueError(f"frames {start}..{start + length} outside segment {self.sequences['sequence'].iloc[i]} "
+                             f"of {n} frames")
+        sl = slice(start, start + length)
+        t = length
         pts, nrm = self._samples[d["object"]]
         if d["mirrored"]:
             pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
@@ -123,14 +148,15 @@ class WindowDataset(Dataset):
         wrist_pos = d["wrist_pos"][sl]
         obj_rot = d["object_rot"][sl].reshape(t, 3, 3)
         obj_t = d["object_transl"][sl]
-        idx = d["cube_idx"][sl][:, : self.cube_points] if self.cube_points else d["cube_idx"][sl]
-        valid = d["cube_valid"][sl]
-        idx = np.where(valid[:, None], idx, -1)
         out = {"traj": torch.from_numpy(d["traj"][sl].copy()),
-               "joints": torch.from_numpy(d["joints_local"][sl].reshape(t, 21, 3).copy()),
-               "cube": torch.from_numpy(points_in_frame(pts, nrm, idx, obj_rot, obj_t, wrist_rot, wrist_pos)
-                                        .astype(np.float32)),
-               "cube_valid": torch.from_numpy(valid.copy())}
+               "joints": torch.from_numpy(d["joints_local"][sl].reshape(t, 21, 3).copy())}
+        if self.with_cube:
+            idx = d["cube_idx"][sl]
+            valid = d["cube_valid"][sl]
+            idx = np.where(valid[:, None], idx, -1)
+            out["cube"] = torch.from_numpy(points_in_frame(pts, nrm, idx, obj_rot, obj_t, wrist_rot, wrist_pos)
+                                           .astype(np.float32))
+            out["cube_valid"] = torch.from_numpy(valid.copy())
         if self.sphere_dir is not None:
             sj = d["sensor_joints"][sl]
             sr = d["sensor_rot"][sl]

@@ -97,11 +97,12 @@ def _to_device(batch: dict, device: torch.device) -> dict:
     return {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
 
 
-def _resume_key(config: TrainConfig, model: nn.Module) -> dict:
-    """What must match for a checkpoint to be resumed: everything but the epoch count."""
+def _resume_key(config: TrainConfig, model: nn.Module, data_tag: str | None = None) -> dict:
+    """What must match for a checkpoint to be resumed: everything but the epoch count (and
+    the caller's fingerprint of the training data, when given)."""
     settings = dataclasses.asdict(config)
     settings.pop("epochs")
-    return {"train": settings, "kind": type(model).__name__, "model": model.config}
+    return {"train": settings, "kind": type(model).__name__, "model": model.config, "data": data_tag}
 
 
 def _load_checkpoint(path: Path) -> dict:
@@ -126,7 +127,7 @@ def _mean_loss(model: nn.Module, loader: DataLoader, loss_fn: LossFn, device: to
 
 def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConfig, out_dir: str | Path,
           *, val_dataset: Dataset | None = None, live_dir: str | Path | None = None,
-          model_name: str = "model.pt", progress: bool = True) -> TrainResult:
+          model_name: str = "model.pt", progress: bool = True, data_tag: str | None = None) -> TrainResult:
     """Train ``model`` (built after :func:`seed_everything`) on ``dataset`` (items: dicts of
     tensors, collated by stacking) minimizing ``loss_fn(model, batch)``.
 
@@ -135,6 +136,8 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
     over the epoch's batches), ``val/loss`` (when ``val_dataset`` is given) and ``lr`` to
     ``live_dir`` (default ``out_dir/live``). An existing checkpoint with the same settings
     is resumed; one with different settings is set aside (logged) and training starts over.
+    ``data_tag`` (e.g. a hash of the cache files) is part of those settings, so a checkpoint
+    of other data is never resumed.
     """
     out_dir = Path(out_dir)
     live_dir = Path(live_dir) if live_dir is not None else out_dir / "live"
@@ -151,7 +154,7 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
         val_loader = DataLoader(val_dataset, batch_size=config.batch_size, shuffle=False,
                                 generator=torch.Generator().manual_seed(config.seed),
                                 num_workers=config.num_workers)
-    key = _resume_key(config, model)
+    key = _resume_key(config, model, data_tag)
     start, history = 0, []
     if ckpt_path.is_file():
         ckpt = _load_checkpoint(ckpt_path)

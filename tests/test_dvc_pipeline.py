@@ -40,6 +40,11 @@ def repo_copy(tmp_path, monkeypatch):
     params["static_grasps"].update(grasps_per_object=1, workers=1)
     params["frames"].update(workers=1)
     params["sensor"]["cube"].update(workers=1, sample_points=2048, n_points=500)
+    params["sensor"]["sphere"].update(workers=1)
+    tiny_training = dict(epochs=1, batch_size=4, t0=1, threads=1)
+    params["train_init"].update(tiny_training, cube_points=64, stride=30)
+    params["train_disp"].update(tiny_training, stride=30)
+    params["init_joints"].update(train_mode="none")   # the primitives are all train objects: no val to calibrate on
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -51,6 +56,7 @@ def repo_copy(tmp_path, monkeypatch):
 
 
 TINY_OBJECTS = ("cylinder_can", "box_flat")
+TRAINING = ("train_init", "init_joints", "sphere", "train_disp")
 
 
 def _set_param(repo_dir: Path, dotted: str, value) -> None:
@@ -70,7 +76,10 @@ def _ran(repo) -> set[str]:
 def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
-        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "frames", "cube"}
+        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "frames", "cube",
+                                               *TRAINING}
+        assert (repo_copy / "models/init.pt").is_file() and (repo_copy / "models/disp.pt").is_file()
+        assert (repo_copy / "dvclive/train_disp/plots/metrics/train/loss.tsv").is_file()
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
@@ -83,18 +92,26 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert set(manifest["object"]) == set(TINY_OBJECTS)
         assert (repo_copy / "data/frames/sequences.parquet").is_file()
         assert json.loads((repo_copy / "metrics/cube.json").read_text())["frames"] > 0
-        # a sensor param re-runs the cube only; a frames param the frames and what follows
+        # training params re-run training only: train_disp alone, or the initializer and what
+        # sits on its joints; never frames, cube (and the sphere only after the initializer)
+        _set_param(repo_copy, "train_disp.lr", 0.002)
+        assert _ran(repo) == {"train_disp"}
+        _set_param(repo_copy, "train_init.lr", 0.002)
+        assert _ran(repo) == set(TRAINING)
+        _set_param(repo_copy, "sensor.sphere.k", 32)
+        assert _ran(repo) == {"sphere", "train_disp"}
+        # a cube param re-runs the cube and the training on it; a frames param the frames and what follows
         _set_param(repo_copy, "sensor.cube.side", 0.2)
-        assert _ran(repo) == {"cube"}
+        assert _ran(repo) == {"cube", *TRAINING}
         _set_param(repo_copy, "frames.max_wrist_distance", 0.45)
-        assert _ran(repo) == {"frames", "cube"}
+        assert _ran(repo) == {"frames", "cube", *TRAINING}
         # a static-grasp param touches neither
         _set_param(repo_copy, "static_grasps.grasps_per_object", 2)
         assert _ran(repo) == {"static_grasps"}
         # a MoCap param re-runs raw_mocap and the frames built from it (the cube only if the
         # frames came out different: DVC compares the outputs' hashes)
         _set_param(repo_copy, "raw_mocap.release_fraction", 0.0)
-        assert {"raw_mocap", "frames"} <= _ran(repo) <= {"raw_mocap", "frames", "cube"}
+        assert {"raw_mocap", "frames"} <= _ran(repo) <= {"raw_mocap", "frames", "cube", *TRAINING}
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()

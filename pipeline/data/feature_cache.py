@@ -16,6 +16,8 @@ file one row group per sequence segment, rows in frame order):
 - ``sphere`` caches: ``sphere_idx`` (the per-joint sets concatenated, list of uint16/32),
   ``sphere_count`` (21 counts), ``sensor_joints`` (63: the joints the sensor sat at, wrist
   frame) and ``sensor_rot`` (189: their template-frame rotations, wrist frame).
+- ``init_joints/``: the same partition files with ``init_joints`` (63 float32: the Joint
+  Initialization Network's 21 joints, wrist frame, metres) -- one row per frame row.
 
 Coordinates are rebuilt from indices on load (:func:`pipeline.geometry.sensors.points_in_frame`):
 the cache is exact and about 4 KB a frame for the cube, at most 2 x 21 x K bytes for the sphere.
@@ -168,3 +170,17 @@ def read_object_samples(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndar
     for name, g in df.groupby("object", sort=True):
         out[str(name)] = (g[["x", "y", "z"]].to_numpy(np.float64), g[["nx", "ny", "nz"]].to_numpy(np.float64))
     return out
+
+
+def init_joints_table(sequence: pa.Array, frame: pa.Array, joints: np.ndarray) -> pa.Table:
+    """The rows of one segment of an ``init_joints`` file: joints (T,21,3) metres, wrist frame."""
+    joints = np.asarray(joints)
+    if joints.ndim != 3 or joints.shape[1:] != (21, 3) or len(joints) != len(sequence):
+        raise ValueError(f"init joints must be (T,21,3) with T = {len(sequence)} rows, got {joints.shape}")
+    return pa.table({"sequence": sequence, "frame": frame, "init_joints": fixed_list(joints.reshape(len(joints), 63))})
+
+
+def read_init_joints(path: Path, row_group: int) -> tuple[pa.Table, np.ndarray]:
+    """One segment of an ``init_joints`` file: its table (sequence, frame) and joints (T,21,3) float64."""
+    t = read_row_group(path, row_group, ["sequence", "frame", "init_joints"])
+    return t, column_array(t, "init_joints", np.float64).reshape(len(t), 21, 3)

@@ -2,10 +2,12 @@
 
 ``build_cube`` samples each object once (``sample_points`` area-uniform points + normals,
 seeded by its name), indexes it with an open3d KD-tree, and runs the cube sensor over every
-segment in parallel, one partition file per job. ``sphere_table`` runs the sphere sensor for
-one partition at given joints (the ground-truth joints here and in the benchmark; the
-initialized joints in the model's ``sphere`` stage). Each segment draws from its own
-generator (``sequence_seed(seed, name)``): the output is the same for any worker count.
+segment in parallel, one partition file per job. ``sphere_table`` holds the sphere sensor's
+rows of one segment at given joints (the ground-truth joints in the benchmark);
+``build_sphere`` runs it over every segment at the initialized joints of an ``init_joints``
+cache (the model's ``sphere`` stage), with the objects' samples of the cube cache. Each
+segment draws from its own generator (``sequence_seed(seed, name)``): the output is the
+same for any worker count.
 """
 
 from __future__ import annotations
@@ -22,8 +24,9 @@ import pyarrow as pa
 import torch
 import trimesh
 
-from pipeline.data.feature_cache import (check_schema, column_array, fixed_list, index_dtype, read_object_samples,
-                                         read_row_group, read_sequences, write_object_samples, write_row_groups)
+from pipeline.data.feature_cache import (CacheError, check_schema, column_array, fixed_list, index_dtype,
+                                         read_init_joints, read_object_samples, read_row_group, read_sequences,
+                                         write_object_samples, write_row_groups)
 from pipeline.data.frames import sequence_seed
 from pipeline.data.objects import surface_sample
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor, to_object_frame
@@ -166,3 +169,79 @@ def unpack_sphere(table: pa.Table, k: int) -> tuple[np.ndarray, np.ndarray]:
     slot = np.arange(k)[None, None, :] < counts[..., None]
     out[slot] = flat
     return out, counts
+
+
+@dataclass(frozen=True)
+class SphereParams:
+    """radius (m; 0: empty sets, i.e. no sensor features), k points kept per joint, seed,
+    workers (processes; the output does not depend on it)."""
+
+    radius: float = 0.025
+    k: int = 300
+    seed: int = 0
+    workers: int = 2
+
+
+def _sphere_partition(frames_dir: str, init_dir: str, out_dir: str, params: SphereParams, samples_file: str,
+                      template: np.ndarray, job: tuple[str, str]) -> list:
+    file, object_name = job
+    seqs = read_sequences(frames_dir)
+    seqs = seqs[seqs["file"] == file].sort_values("row_group")
+    pts, nrm = read_object_samples(samples_file)[object_name]
+    views = {False: ObjectPoints(pts, nrm)}
+    cols = ["sequence", "frame", "wrist_pos", "wrist_rot", "object_rot", "object_transl"]
+    tables, stats = [], []
+    for _, seq in seqs.iterrows():
+        mirrored = bool(seq["mirrored"])
+        if mirrored not in views:
+            views[mirrored] = views[False].mirrored()
+        rg = int(seq["row_group"])
+        t = read_row_group(Path(frames_dir) / file, rg, cols)
+        init, joints = read_init_joints(Path(init_dir) / file, rg)
+        if len(init) != len(t) or init.column("sequence")[0].as_py() != seq["sequence"]:
+            raise CacheError(f"{Path(init_dir) / file}: row group {rg} does not match the frames (rerun init_joints)")
+        n = len(t)
+        idx, counts = sphere_indices(
+            views[mirrored], joints, column_array(t, "wrist_pos", np.float64),
+            column_array(t, "wrist_rot", np.float64).reshape(n, 3, 3), column_array(t, "object_rot", np.float64).reshape(n, 3, 3),
+            column_array(t, "object_transl", np.float64), params.radius, params.k,
+            sequence_seed(params.seed, str(seq["sequence"])))
+        tables.append(sphere_table(t.column("sequence"), t.column("frame"), idx, counts, joints,
+                                   joint_frames(joints, template), len(pts)))
+        stats.append({"sequence": seq["sequence"], "frames": n, "points": int(counts.sum()),
+                      "joints_with_points": int((counts > 0).sum())})
+    write_row_groups(Path(out_dir) / file, tables, "sphere", sphere_cache_params(params))
+    return stats
+
+
+def sphere_cache_params(params: SphereParams) -> dict:
+    """The params recorded in the sphere files (those that change their content)."""
+    return {"radius": params.radius, "k": params.k, "seed": params.seed}
+
+
+def build_sphere(frames_dir: str | Path, cube_dir: str | Path, init_dir: str | Path, out_dir: str | Path,
+                 params: SphereParams, template_joints: np.ndarray) -> pd.DataFrame:
+    """Sphere-sensor rows for every frame of the frames cache, at the joints of the
+    ``init_joints`` cache ``init_dir``, in the template frames of the analytic IK against
+    ``template_joints`` (21,3) (the flat, zero-shape hand's rest joints, wrist at 0: the
+    same as the displacement network's). Object samples: ``cube_dir/objects.parquet``
+    (mirrored for mirrored segments). Returns per-segment stats (frames, points,
+    joints_with_points)."""
+    frames_dir, init_dir, out_dir = Path(frames_dir), Path(init_dir), Path(out_dir)
+    template = np.asarray(template_joints, dtype=np.float64)
+    if template.shape != (21, 3):
+        raise ValueError(f"template joints must be (21,3), got {template.shape}")
+    if params.radius < 0 or params.k < 0:
+        raise ValueError(f"sensor.sphere: radius and k must be >= 0, got {params.radius} and {params.k}")
+    seqs = read_sequences(frames_dir)
+    samples_file = Path(cube_dir) / "objects.parquet"
+    check_schema(samples_file, "object_samples")
+    for f in seqs["file"].unique():
+        check_schema(frames_dir / f, "frames")
+        check_schema(init_dir / f, "init_joints")
+    parts = seqs.groupby("file", sort=True).agg(object=("object", "first"), segments=("sequence", "size")).reset_index()
+    jobs = [(r.file, r.object) for r in parts.itertuples()]
+    work = functools.partial(_sphere_partition, str(frames_dir), str(init_dir), str(out_dir), params,
+                             str(samples_file), template)
+    rows = map_jobs(work, jobs, params.workers, "sphere", "segment", parts["segments"].tolist())
+    return pd.DataFrame(rows).sort_values("sequence", ignore_index=True)

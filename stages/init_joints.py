@@ -1,0 +1,93 @@
+"""DVC stage `init_joints`: the initializer's joints for every frame -> data/init_joints/.
+
+Runs models/init.pt over every segment of every split (params ``init_joints``; the train
+split's joints made test-like by ``train_mode``, see :mod:`model.init_joints`; ``kfold``
+also reads ``train_init`` to train its fold models) and writes the partitioned Parquet cache
+plus metrics/init_joints.json (MPJPE of the stored joints per split, the train split's
+plain error, the noise's size).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from model.dataset import WindowDataset
+from model.init_joints import (InitJointsParams, add_noise, calibrate_noise, ground_truth, kfold_groups, mpjpe_mm,
+                               predict_segment, write_init_joints)
+from model.model_io import load_model
+from model.training import InitTrainParams, train_init_net, train_objects
+from pipeline.atomic import atomic_write_text
+from pipeline.data.feature_cache import read_sequences
+from pipeline.params import dataclass_params, load_params, section
+from tqdm import tqdm
+
+FRAMES_DIR = Path("data/frames")
+CUBE_DIR = Path("data/cube")
+MODEL = Path("models/init.pt")
+OUT_DIR = Path("data/init_joints")
+RUN_DIR = Path("models/checkpoints/init_folds")
+METRICS = Path("metrics/init_joints.json")
+log = logging.getLogger("stages.init_joints")
+
+
+def main() -> int:
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    params = load_params()
+    train_cfg = dataclass_params(InitTrainParams, section(params, "train_init"), "train_init")
+    try:
+        cfg = dataclass_params(InitJointsParams, section(params, "init_joints"), "init_joints")
+    except ValueError as exc:
+        raise SystemExit(f"params.yaml: {exc}") from None
+    start = time.perf_counter()
+    torch.set_num_threads(cfg.threads)
+    model = load_model(MODEL)
+    splits = tuple(sorted(read_sequences(FRAMES_DIR)["split"].unique()))
+    ds = WindowDataset(FRAMES_DIR, CUBE_DIR, splits, include_synthetic=True, cube_points=train_cfg.cube_points)
+    seqs = ds.sequences
+    names = seqs["sequence"].astype(str).tolist()
+    pred, gt = {}, {}
+    for i in tqdm(range(len(seqs)), desc="init_joints", unit="segment"):
+        pred[names[i]] = predict_segment(model, ds, i, cfg.chunk_frames)
+        gt[names[i]] = ground_truth(ds, i)
+    train_names = [n for n, s in zip(names, seqs["split"]) if s == "train"]
+    summary: dict = {"train_mode": cfg.train_mode}
+    summary["train_plain_mpjpe_mm"] = round(mpjpe_mm([pred[n] for n in train_names], [gt[n] for n in train_names]), 3)
+    stored = dict(pred)
+    if cfg.train_mode == "noise":
+        val_names = [n for n, s in zip(names, seqs["split"]) if s == "val"]
+        if not val_names:
+            raise SystemExit(f"{FRAMES_DIR}: init_joints.train_mode noise needs val segments to calibrate on")
+        noise = calibrate_noise([pred[n] - gt[n] for n in train_names], [pred[n] - gt[n] for n in val_names])
+        stored.update(add_noise({n: pred[n] for n in train_names}, noise, cfg.seed))
+        summary["noise_sigma_mm"] = round(float(1000 * np.sqrt((noise.sigma[1:] ** 2).sum(-1)).mean()), 3)
+        summary["noise_rho"] = round(float(noise.rho[1:].mean()), 4)
+    elif cfg.train_mode == "kfold":
+        objects = train_objects(FRAMES_DIR)
+        for f, group in enumerate(kfold_groups(objects, cfg.folds, cfg.seed)):
+            rest = tuple(o for o in objects if o not in group)
+            log.info("fold %d/%d: predicting %s", f + 1, cfg.folds, ", ".join(group))
+            fold_model = train_init_net(FRAMES_DIR, CUBE_DIR, train_cfg, RUN_DIR / f"fold{f}", objects=rest).model
+            torch.set_num_threads(cfg.threads)
+            for i in np.flatnonzero((seqs["split"] == "train") & seqs["object"].isin(group)):
+                stored[names[i]] = predict_segment(fold_model, ds, int(i), cfg.chunk_frames)
+    rows = write_init_joints(FRAMES_DIR, OUT_DIR, ds, stored,
+                             {"train_mode": cfg.train_mode, "folds": cfg.folds, "seed": cfg.seed})
+    summary["mpjpe_mm"] = {}
+    for split in splits:
+        sel = [n for n, s in zip(names, seqs["split"]) if s == split]
+        summary["mpjpe_mm"][split] = round(mpjpe_mm([stored[n] for n in sel], [gt[n] for n in sel]), 3)
+    summary.update(frames=rows, seconds=round(time.perf_counter() - start, 1))
+    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
+    log.info("%s", json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
