@@ -36,16 +36,16 @@ class InitTrainParams:
     segments each dataset keeps (see :class:`model.dataset.WindowDataset`)."""
 
     profile: str = "default"
-    epochs: int = 6
-    batch_size: int = 16
-    lr: float = 1e-3
-    t0: int = 6
+    epochs: int = 5
+    batch_size: int = 32
+    lr: float = 2e-3
+    t0: int = 5
     eta_min: float = 5e-5
     seed: int = 0
-    cube_points: int = 256
+    cube_points: int = 128
     use_synthetic: bool = True
-    window: int = 30
-    stride: int = 15
+    window: int = 10
+    stride: int = 10
     threads: int = 1
     workers: int = 0
     cache_segments: int = 256
@@ -61,10 +61,10 @@ class DispTrainParams:
     enabled: bool = True
     profile: str = "default"
     use_attention: bool = True
-    epochs: int = 6
+    epochs: int = 4
     batch_size: int = 16
     lr: float = 1e-3
-    t0: int = 6
+    t0: int = 4
     eta_min: float = 5e-5
     seed: int = 0
     use_synthetic: bool = True

@@ -94,9 +94,9 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert json.loads((repo_copy / "metrics/cube.json").read_text())["frames"] > 0
         # training params re-run training only: train_disp alone, or the initializer and what
         # sits on its joints; never frames, cube (and the sphere only after the initializer)
-        _set_param(repo_copy, "train_disp.lr", 0.002)
+        _set_param(repo_copy, "train_disp.lr", 0.0021)
         assert _ran(repo) == {"train_disp"}
-        _set_param(repo_copy, "train_init.lr", 0.002)
+        _set_param(repo_copy, "train_init.lr", 0.0031)
         assert _ran(repo) == set(TRAINING)
         _set_param(repo_copy, "sensor.sphere.k", 32)
         assert _ran(repo) == {"sphere", "train_disp"}

@@ -27,7 +27,7 @@ from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
 from pipeline.data.sensor_cache import CubeParams, SphereParams, build_cube, build_sphere, joint_frames
 from pipeline.hand.layer import HandModel
-from pipeline.params import load_params
+from pipeline.params import dataclass_params, load_params
 
 TINY_TRAIN = dict(profile="default", epochs=2, batch_size=4, lr=0.002, t0=2, cube_points=64, stride=30, threads=1)
 TINY_DISP = dict(epochs=2, batch_size=4, lr=0.002, t0=2, threads=1)
@@ -212,7 +212,7 @@ def test_train_modes_none_and_kfold(mode, tmp_path, tiny_caches, open_hand_path,
             np.testing.assert_array_equal(stored[name], plain[name])
         return
     # kfold: each train segment is predicted by the model trained without its object
-    params = InitTrainParams(**{**InitTrainParams().__dict__, **TINY_TRAIN})
+    params = dataclass_params(InitTrainParams, load_params(tmp_path / "params.yaml")["train_init"], "train_init")
     groups = kfold_groups(sorted(ds.sequences.loc[train_rows, "object"].unique()), 2, 0)
     objects = sorted(o for g in groups for o in g)
     for f, group in enumerate(groups):

@@ -177,7 +177,7 @@ class SphereParams:
     workers (processes; the output does not depend on it)."""
 
     radius: float = 0.025
-    k: int = 300
+    k: int = 64
     seed: int = 0
     workers: int = 2
 
