@@ -75,10 +75,10 @@ sensor:
 # train_init.stride: 15, threads: 0 (torch's default).
 train_init:
   profile: default         # network sizes (model/profiles.py): default (CPU) | paper
-  epochs: 5
+  epochs: 10
   batch_size: 32           # windows per step
   lr: 0.002
-  t0: 5                    # cosine warm-restart period (epochs)
+  t0: 10                   # cosine warm-restart period (epochs)
   eta_min: 0.00005
   seed: 0
   cube_points: 128         # of the 2000 cached cube samples per frame (paper: 2000)
@@ -100,10 +100,10 @@ train_disp:
   enabled: true            # false: no displacement network (Table 3: w/o displacement)
   profile: default         # default (CPU: d=64, 1 block) | paper (d=256, 4 heads, 2 blocks)
   use_attention: true      # false: per-token MLP layers instead of attention (Table 3)
-  epochs: 4
+  epochs: 6
   batch_size: 16
   lr: 0.001
-  t0: 4
+  t0: 6
   eta_min: 0.00005
   seed: 0
   use_synthetic: true

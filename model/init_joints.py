@@ -21,20 +21,16 @@ Val and test always get the model's plain predictions. Noise is drawn per segmen
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from model.dataset import WindowDataset
 from pipeline.data.feature_cache import init_joints_table, read_row_group, write_row_groups
 from pipeline.data.frames import sequence_seed
 
-log = logging.getLogger(__name__)
 TRAIN_MODES = ("noise", "kfold", "none")
 
 
@@ -140,9 +136,6 @@ def mpjpe_mm(pred: list[np.ndarray], gt: list[np.ndarray]) -> float:
     return 1000.0 * total / max(count, 1)
 
 
-Predictor = Callable[[WindowDataset, int], np.ndarray]
-
-
 def write_init_joints(frames_dir: str | Path, out_dir: str | Path, dataset: WindowDataset,
                       joints: dict[str, np.ndarray], params: dict) -> int:
     """Write ``joints`` (sequence name -> (T,21,3)) for every segment of ``dataset`` into
@@ -159,14 +152,6 @@ def write_init_joints(frames_dir: str | Path, out_dir: str | Path, dataset: Wind
             raise ValueError(f"{file}: the dataset lacks some of its segments; write every segment of a file")
         rows += write_row_groups(Path(out_dir) / file, tables, "init_joints", params)
     return rows
-
-
-def predict_all(predict: Predictor, dataset: WindowDataset, indices, desc: str) -> dict[str, np.ndarray]:
-    """sequence name -> predict(dataset, i) for the segment rows ``indices``, with progress."""
-    out = {}
-    for i in tqdm(list(indices), desc=desc, unit="segment"):
-        out[str(dataset.sequences["sequence"].iloc[i])] = predict(dataset, i)
-    return out
 
 
 def add_noise(joints: dict[str, np.ndarray], noise: NoiseModel, seed: int) -> dict[str, np.ndarray]:

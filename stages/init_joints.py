@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from model.dataset import WindowDataset
 from model.init_joints import (InitJointsParams, add_noise, calibrate_noise, ground_truth, kfold_groups, mpjpe_mm,
@@ -26,7 +27,6 @@ from model.training import InitTrainParams, train_init_net, train_objects
 from pipeline.atomic import atomic_write_text
 from pipeline.data.feature_cache import read_sequences
 from pipeline.params import dataclass_params, load_params, section
-from tqdm import tqdm
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")
