@@ -41,6 +41,13 @@ def repo_copy(tmp_path, monkeypatch):
     params["frames"].update(workers=1)
     params["sensor"]["cube"].update(workers=1, sample_points=2048, n_points=500)
     params["obman_seqs"].update(workers=1)
+    params["sensor"]["sphere"].update(workers=1)
+    tiny_training = dict(epochs=1, batch_size=4, t0=1, threads=1)
+    params["train_init"].update(tiny_training, cube_points=64, stride=30)
+    params["train_disp"].update(tiny_training, stride=30)
+    params["init_joints"].update(train_mode="none")   # the primitives are all train objects: no val to calibrate on
+    params["predict"].update(splits=["train"])        # ... and no test objects: score the train split
+    params["evaluate"].update(split="train", render_sequences=1)
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -52,6 +59,8 @@ def repo_copy(tmp_path, monkeypatch):
 
 
 TINY_OBJECTS = ("cylinder_can", "box_flat")
+TRAINING = ("train_init", "init_joints", "sphere", "train_disp")
+EVALUATION = ("predict", "fit_mano", "evaluate")
 
 
 def _set_param(repo_dir: Path, dotted: str, value) -> None:
@@ -72,7 +81,10 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
         assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "obman_seqs",
-                                               "frames", "cube"}
+                                               "frames", "cube", *TRAINING, *EVALUATION}
+        assert (repo_copy / "models/init.pt").is_file() and (repo_copy / "models/disp.pt").is_file()
+        assert (repo_copy / "dvclive/train_disp/plots/metrics/train/loss.tsv").is_file()
+        assert set(json.loads((repo_copy / "metrics/eval.json").read_text())) >= {"full", "init_only", "per_object"}
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
@@ -88,15 +100,27 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         frames = pd.read_parquet(repo_copy / "data/frames/sequences.parquet")
         assert set(frames["origin"]) == {"mocap", "obman"}
         assert json.loads((repo_copy / "metrics/cube.json").read_text())["frames"] > 0
-        # a sensor param re-runs the cube only; a frames param the frames and what follows
+        # training params re-run training only: train_disp alone, or the initializer and what
+        # sits on its joints; never frames, cube (and the sphere only after the initializer)
+        _set_param(repo_copy, "train_disp.lr", 0.0021)
+        assert _ran(repo) == {"train_disp", *EVALUATION}
+        _set_param(repo_copy, "train_init.lr", 0.0031)
+        assert _ran(repo) == {*TRAINING, *EVALUATION}
+        _set_param(repo_copy, "sensor.sphere.k", 32)
+        assert _ran(repo) == {"sphere", "train_disp", *EVALUATION}
+        # a fitting weight re-runs the fit and the scores only
+        _set_param(repo_copy, "fit_mano.smooth", 0.2)
+        assert _ran(repo) == {"fit_mano", "evaluate"}
+        # a cube param re-runs the cube and the training on it; a frames param the frames and what follows
         _set_param(repo_copy, "sensor.cube.side", 0.2)
-        assert _ran(repo) == {"cube"}
+        assert _ran(repo) == {"cube", *TRAINING, *EVALUATION}
         _set_param(repo_copy, "frames.max_wrist_distance", 0.45)
-        assert _ran(repo) == {"frames", "cube"}
+        assert _ran(repo) == {"frames", "cube", *TRAINING, *EVALUATION}
         # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist
         # travel on it); the cube only if the frames came out different (DVC compares hashes)
         _set_param(repo_copy, "raw_mocap.release_fraction", 0.0)
-        assert {"raw_mocap", "obman_seqs", "frames"} <= _ran(repo) <= {"raw_mocap", "obman_seqs", "frames", "cube"}
+        assert ({"raw_mocap", "obman_seqs", "frames"} <= _ran(repo)
+                <= {"raw_mocap", "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION})
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()
