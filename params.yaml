@@ -106,7 +106,7 @@ train_init:
   cache_segments: 256      # decoded segments kept in memory (~60 KB each here)
 
 init_joints:
-  train_mode: noise        # noise | kfold | none: how the train split's joints are made test-like (README)
+  train_mode: none         # none | noise | kfold: how the train split's joints are made test-like (README)
   folds: 3                 # kfold: models trained on the other folds' objects predict each fold
   seed: 0
   chunk_frames: 512
@@ -116,6 +116,8 @@ train_disp:
   enabled: true            # false: no displacement network (Table 3: w/o displacement)
   profile: default         # default (CPU: d=64, 1 block) | paper (d=256, 4 heads, 2 blocks)
   use_attention: true      # false: per-token MLP layers instead of attention (Table 3)
+  select_best: true        # keep the weights with the lowest val loss, the untrained start (zero
+                           # displacement) included: the network must beat the initializer on unseen objects
   epochs: 6
   batch_size: 16
   lr: 0.001

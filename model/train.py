@@ -10,6 +10,8 @@ from epoch k+1 and reaches bit-identical weights to an uninterrupted run.
 
 from __future__ import annotations
 
+import copy
+
 import dataclasses
 import logging
 import random
@@ -49,15 +51,18 @@ class TrainConfig:
     seed: int = 0
     num_workers: int = 0
     device: str = "cpu"
+    select_best: bool = False   # return the weights with the lowest val/loss, the untrained start included
 
 
 @dataclass
 class TrainResult:
-    """model (trained, eval mode), model_path, history: one dict of metrics per epoch."""
+    """model (trained, eval mode), model_path, history: one dict of metrics per epoch;
+    best_epoch: with ``select_best``, the epoch whose weights were kept (-1: the start)."""
 
     model: nn.Module
     model_path: Path
     history: list[dict]
+    best_epoch: int | None = None
 
 
 def seed_everything(seed: int) -> None:
@@ -156,6 +161,7 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
                                 num_workers=config.num_workers)
     key = _resume_key(config, model, data_tag)
     start, history = 0, []
+    best = None  # (val loss, epoch, state dict) of the best weights so far when select_best
     if ckpt_path.is_file():
         ckpt = _load_checkpoint(ckpt_path)
         if ckpt.get("key") == key:
@@ -164,10 +170,15 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
             scheduler.load_state_dict(ckpt["scheduler"])
             _set_rng_state(ckpt["rng"], generator)
             start, history = ckpt["epoch"] + 1, list(ckpt["history"])
+            best = ckpt.get("best")
             log.info("resuming %s after epoch %d", ckpt_path, ckpt["epoch"])
         else:
             log.warning("%s was written with other settings; starting over", ckpt_path)
             ckpt_path.replace(ckpt_path.with_suffix(".stale.pt"))
+
+    if config.select_best and val_loader is not None and best is None:
+        # the starting weights are a candidate too: training must beat them on unseen data
+        best = (_mean_loss(model, val_loader, loss_fn, device), -1, copy.deepcopy(model.state_dict()))
 
     from dvclive import Live  # imported here: dvclive is slow to import and only training needs it
 
@@ -194,16 +205,21 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
             scheduler.step()
             if val_loader is not None:
                 metrics["val/loss"] = _mean_loss(model, val_loader, loss_fn, device)
+                if config.select_best and metrics["val/loss"] < best[0]:
+                    best = (metrics["val/loss"], epoch, copy.deepcopy(model.state_dict()))
             history.append(metrics)
-            _save_checkpoint(ckpt_path, model, optimizer, scheduler, generator, epoch, history, key)
+            _save_checkpoint(ckpt_path, model, optimizer, scheduler, generator, epoch, history, key, best)
             _log_epoch(live, metrics)
             epochs.set_postfix(loss=f"{metrics['train/loss']:.3g}")
             log.info("epoch %d: %s (%.1f s)", epoch,
                      ", ".join(f"{k} {v:.4g}" for k, v in metrics.items() if k != "epoch"),
                      time.perf_counter() - began)
+    if best is not None:
+        model.load_state_dict(best[2])
+        log.info("kept the weights of %s (val/loss %.4g)", "the start" if best[1] < 0 else f"epoch {best[1]}", best[0])
     model.eval()
     model_path = save_model(model, out_dir / model_name)
-    return TrainResult(model, model_path, history)
+    return TrainResult(model, model_path, history, None if best is None else best[1])
 
 
 def _log_epoch(live, metrics: dict) -> None:
@@ -214,8 +230,9 @@ def _log_epoch(live, metrics: dict) -> None:
 
 
 def _save_checkpoint(path: Path, model: nn.Module, optimizer, scheduler, generator: torch.Generator,
-                     epoch: int, history: list[dict], key: dict) -> None:
+                     epoch: int, history: list[dict], key: dict, best=None) -> None:
     record = {"epoch": epoch, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-              "scheduler": scheduler.state_dict(), "rng": _rng_state(generator), "history": history, "key": key}
+              "scheduler": scheduler.state_dict(), "rng": _rng_state(generator), "history": history, "key": key,
+              "best": best}
     with atomic_path(path) as tmp:
         torch.save(record, tmp)

@@ -49,6 +49,7 @@ class InitTrainParams:
     threads: int = 1
     workers: int = 0
     cache_segments: int = 256
+    select_best: bool = False    # keep the lowest-val-loss weights instead of the last
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,7 @@ class DispTrainParams:
     enabled: bool = True
     profile: str = "default"
     use_attention: bool = True
+    select_best: bool = True
     epochs: int = 4
     batch_size: int = 16
     lr: float = 1e-3
@@ -77,7 +79,8 @@ class DispTrainParams:
 
 def train_config(params: InitTrainParams | DispTrainParams) -> TrainConfig:
     return TrainConfig(epochs=params.epochs, batch_size=params.batch_size, lr=params.lr, t0=params.t0,
-                       eta_min=params.eta_min, seed=params.seed, num_workers=params.workers)
+                       eta_min=params.eta_min, seed=params.seed, num_workers=params.workers,
+                       select_best=params.select_best)
 
 
 def cache_fingerprint(*dirs: str | Path) -> str:

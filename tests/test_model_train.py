@@ -6,6 +6,7 @@ import csv
 import shutil
 
 import pytest
+import numpy as np
 import torch
 from torch.utils.data import Dataset
 
@@ -139,3 +140,32 @@ def test_checkpoint_with_other_settings_starts_over(tmp_path):
     rerun = train(_init_net(), data, init_batch_loss, config, tmp_path / "run", progress=False)
     assert rerun.history == fresh.history
     assert (tmp_path / "run" / "checkpoint.stale.pt").is_file()
+
+
+
+@pytest.mark.parametrize("val_sign", [1.0, -3.0])
+def test_select_best_returns_the_weights_of_the_lowest_val_loss(tmp_path, val_sign):
+    train_set = WindowSet(6, seed=0)
+    val_set = WindowSet(4, seed=1)
+    for item in val_set.items:          # -3: targets the training pulls away from
+        item["joints"] = item["joints"] * val_sign
+    config = TrainConfig(epochs=3, batch_size=2, lr=1e-2, t0=3, select_best=True)
+    start = _init_net()
+    start_weights = _weights(start)
+    loader = torch.utils.data.DataLoader(val_set, batch_size=2)
+    start.eval()
+    with torch.no_grad():
+        start_loss = sum(float(init_batch_loss(start, b)) * len(b["traj"]) for b in loader) / len(val_set)
+    result = train(_init_net(), train_set, init_batch_loss, config, tmp_path / "run", val_dataset=val_set,
+                   progress=False)
+    losses = [start_loss] + [h["val/loss"] for h in result.history]
+    assert result.best_epoch == int(np.argmin(losses)) - 1
+    if result.best_epoch == -1:
+        expected = start_weights
+    else:   # the same run stopped after the best epoch (training is deterministic)
+        again = train(_init_net(), train_set, init_batch_loss,
+                      TrainConfig(epochs=result.best_epoch + 1, batch_size=2, lr=1e-2, t0=3),
+                      tmp_path / "again", val_dataset=val_set, progress=False)
+        expected = _weights(again.model)
+    for got, want in zip(_weights(result.model), expected):
+        torch.testing.assert_close(got, want, rtol=0, atol=0)

@@ -105,7 +105,7 @@ def _stored_joints(init_dir, frames_dir):
 def trained(tmp_path_factory, tiny_caches, open_hand_path):
     """All four stages (train_mode noise) in a scratch project."""
     root = tmp_path_factory.mktemp("project")
-    _project(root, tiny_caches, open_hand_path)
+    _project(root, tiny_caches, open_hand_path, init_joints={"train_mode": "noise"})
     mp = pytest.MonkeyPatch()
     mp.chdir(root)
     try:
