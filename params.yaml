@@ -145,7 +145,7 @@ predict:
 
 fit_mano:
   iterations: 5             # L-BFGS outer steps (each up to 10 inner iterations)
-  betas: 0.01               # regularizer weights (energy in mm^2; see model/fit_mano.py)
+  betas: 1000.0             # regularizer weights (energy in mm^2 summed over frames and joints; see model/fit_mano.py)
   pose: 0.01
   smooth: 0.1
   accel: 0.01
