@@ -170,7 +170,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from pipeline.evaluation.inputs import read_object_mesh
     from pipeline.params import load_params
 
-    params = load_params(args.params) if args.params or Path("params.yaml").is_file() else {}
+    params_file = args.params or ("params.yaml" if Path("params.yaml").is_file() else None)
+    params = load_params(params_file) if params_file else {}
     cfg = inference_params(params)
     torch.set_num_threads(args.threads)
     traj = read_trajectory_file(args.trajectory, args.side)

@@ -40,6 +40,18 @@ def _args(p, out, **over):
     return ["predict"] + [str(x) for kv in args.items() if kv[1] is not None for x in kv]
 
 
+@pytest.mark.parametrize("project_params", [False, True])
+def test_predict_without_params_reads_the_projects_or_the_defaults(inputs, tmp_path, monkeypatch, project_params):
+    monkeypatch.chdir(tmp_path)                     # no --params: ./params.yaml when there is one
+    if project_params:
+        (tmp_path / "params.yaml").write_text("predict:\n  seed: 0\n")
+    out = tmp_path / "out"
+    assert main(_args(inputs, out, **{"--params": None})) == 0
+    with np.load(out / "hands.npz") as data:
+        err = np.linalg.norm(data["joints"] - inputs["gt_j"], axis=-1) * 1e3
+        assert err.mean() < 0.5, err.mean()
+
+
 def test_predict_writes_hands_and_meshes(inputs, capsys):
     out = inputs["dir"] / "out"
     assert main(_args(inputs, out)) == 0
