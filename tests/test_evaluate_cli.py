@@ -82,7 +82,7 @@ def test_evaluate_bad_input_is_one_line_naming_the_file(case, files, open_hand_p
     gt = np.load(files["gt"])
     v, j = gt["vertices"], gt["joints"]
     if case == "frames":
-        bad, key = _bad(tmp_path, "p.npz", vertices=v[:2], joints=j[:2]), "--gt"  # pred has 2, gt 3
+        bad = _bad(tmp_path, "p.npz", vertices=v[:2], joints=j[:2])  # pred has 2 frames, gt 3
         over = {"--pred": bad}
         named = files["gt"]
     elif case == "shape":

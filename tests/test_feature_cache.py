@@ -13,8 +13,7 @@ import pytest
 import torch
 
 from model.dataset import WindowDataset, window_starts
-from pipeline.data.feature_cache import (CacheError, check_schema, read_object_samples, read_sequences,
-                                         write_row_groups)
+from pipeline.data.feature_cache import CacheError, check_schema, read_object_samples, write_row_groups
 from pipeline.data.frames import FrameParams, sequence_seed
 from pipeline.data.frames_build import build_frames
 from pipeline.data.sensor_cache import (CubeParams, build_cube, joint_frames, sphere_indices, sphere_table,
@@ -89,8 +88,7 @@ def test_sphere_rows_round_trip_and_the_cache_is_compact(caches):
     idx, counts = sphere_indices(obj, joints, get("wrist_pos", (3,)), get("wrist_rot", (3, 3)), get("object_rot", (3, 3)),
                                  get("object_transl", (3,)), 0.025, k, np.random.default_rng(0))
     assert counts.sum() > 0
-    from open3d import core  # noqa: F401  (the sensor's index is open3d's; the template joints below are the IK's)
-    template = joints[0] * 0 + np.linspace(0, 0.1, 63).reshape(21, 3)
+    template = np.linspace(0, 0.1, 63).reshape(21, 3)      # any rest joints: the IK frames only travel
     rot = joint_frames(joints, template)
     t = sphere_table(frames.column("sequence"), frames.column("frame"), idx, counts, joints, rot, len(obj))
     back, back_counts = unpack_sphere(t, k)
