@@ -34,3 +34,14 @@ def tiny_mocap(tmp_path_factory, open_hand_path):
     params = MocapParams(sequences_per_train_object=2, left_fraction=0.5, workers=1, subjects=2)
     synthesize_mocap(lib, open_hand_path, root / "raw", params)
     return root / "raw"
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Tiny tensors: one torch thread is several times faster than two on a shared 2-core box."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

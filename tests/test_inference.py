@@ -18,12 +18,7 @@ from pipeline.hand.layer import HandModel
 from tests.oracle_models import oracle_init_net, zero_disp_net
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 POSE = np.linspace(-0.3, 0.5, 45) * np.tile([0.2, 0.1, 1.0], 15)   # a moderate grasp-like articulation

@@ -13,7 +13,6 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-import torch
 import yaml
 
 from model.dataset import WindowDataset
@@ -34,12 +33,7 @@ TINY_DISP = dict(epochs=2, batch_size=4, lr=0.002, t0=2, threads=1)
 VAL_SEGMENT = 0      # this segment (of box_flat) is relabelled val: the noise is calibrated on it
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
