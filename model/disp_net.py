@@ -18,6 +18,12 @@ Displacement. The last Linear gives d̄_k in the template frame; it is rotated b
 wrist frame by the parent's accumulated rotation, d_k = G_pa(k) d̄_k (the paper's product of
 the rotations of k's ancestors, k's own excluded). The wrist's displacement is 0. Output
 joints = j + d.
+
+Units. Lengths enter and leave the network in units of ``length_scale`` (default 25 mm,
+the sensor radius): sensor points and joint embeddings are divided by it and the output
+multiplied by it. In metres the point coordinates (~0.02) are ~50x smaller than the unit
+normals beside them, and the first layer all but ignores where the surface is; on the
+default data this scaling takes the val MPJPE gain of the network from 0.1 mm to 1.2 mm.
 """
 
 from __future__ import annotations
@@ -144,22 +150,25 @@ class JointDisplacementNet(nn.Module):
         use_sensor: False makes the point-set feature 0 (as a sensor radius of 0 does);
             the joint embedding is kept.
         max_frames: longest window the positional encoding covers.
+        length_scale: metres per network length unit (see the module docstring).
     """
 
     def __init__(self, template_joints, point_widths: Sequence[int] = (64, 128, 128),
                  embed_widths: Sequence[int] = (64, 128), heads: int = 4, blocks: int = 2,
                  ffn: int = 512, dropout: float = 0.1, use_attention: bool = True,
-                 use_sensor: bool = True, max_frames: int = 64) -> None:
+                 use_sensor: bool = True, max_frames: int = 64, length_scale: float = 0.025) -> None:
         super().__init__()
         template = torch.as_tensor(template_joints, dtype=torch.float32)
         if template.shape != (NUM_JOINTS, 3):
             raise ValueError(f"template_joints must have shape (21, 3), got {tuple(template.shape)}")
+        if not length_scale > 0:
+            raise ValueError(f"length_scale must be positive, got {length_scale}")
         self.register_buffer("template_joints", template)
         self.config = {"template_joints": template.tolist(), "point_widths": list(point_widths),
                        "embed_widths": list(embed_widths), "heads": heads, "blocks": blocks, "ffn": ffn,
                        "dropout": dropout, "use_attention": use_attention, "use_sensor": use_sensor,
-                       "max_frames": max_frames}
-        self.use_sensor = use_sensor
+                       "max_frames": max_frames, "length_scale": length_scale}
+        self.use_sensor, self.length_scale = use_sensor, length_scale
         self.point_net = JointPointNet(point_widths)
         layers: list[nn.Module] = []
         for c_in, c_out in zip((3, *embed_widths[:-1]), embed_widths):
@@ -181,12 +190,13 @@ class JointDisplacementNet(nn.Module):
         base = init_joints.detach()
         rot = analytic_ik(base.reshape(b * t, NUM_JOINTS, 3), self.template_joints.to(base.dtype)
                           ).global_rotations.reshape(b, t, NUM_JOINTS, 3, 3)
+        scale = self.length_scale
         if self.use_sensor:
-            feature = self.point_net(sphere, sphere_mask)
+            feature = self.point_net(torch.cat([sphere[..., :3] / scale, sphere[..., 3:]], -1), sphere_mask)
         else:
             feature = init_joints.new_zeros(b, t, NUM_JOINTS, self.point_net.out_dim)
-        x = torch.cat([feature, self.embed(parent_frame_offsets(base, rot))], -1) + self.positional[:t]
+        x = torch.cat([feature, self.embed(parent_frame_offsets(base, rot) / scale)], -1) + self.positional[:t]
         for block in self.blocks:
             x = block(x)
-        disp = rotate_to_wrist_frame(self.out(x), rot)
+        disp = rotate_to_wrist_frame(self.out(x) * scale, rot)
         return DisplacementOutput(init_joints + disp, disp, rot)

@@ -1,4 +1,11 @@
-"""The Joint Initialization Network: one frame's cube crop and trajectory -> 21 joints."""
+"""The Joint Initialization Network: one frame's cube crop and trajectory -> 21 joints.
+
+Units. Lengths enter and leave the network in units of ``length_scale`` (default 0.1 m,
+about a hand's length): the cube points and the trajectory's position channels are
+divided by it, the joints it outputs multiplied by it. In metres the crop's coordinates
+(~0.05) are ~20x smaller than the unit normals beside them; on the default data this
+scaling lowers the val MPJPE of the initializer from 13.3 to 12.0 mm.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +18,18 @@ from model.pointnet import ObjectEncoder
 
 TRAJ_DIM = 252
 NUM_JOINTS = 21
+
+
+def trajectory_length_mask(traj_dim: int = TRAJ_DIM) -> torch.Tensor:
+    """(traj_dim,) bool, True on the channels of the trajectory feature that are lengths
+    (metres). The layout of :func:`pipeline.data.frames.trajectory_features`: per time
+    offset 12 channels, 3 nearest-point offset + 3 wrist offset (lengths), then a 6-D
+    rotation (unitless)."""
+    if traj_dim % 12:
+        raise ValueError(f"a trajectory feature has 12 channels per time offset, got width {traj_dim}")
+    mask = torch.zeros(traj_dim // 12, 12, dtype=torch.bool)
+    mask[:, :6] = True
+    return mask.reshape(traj_dim)
 
 
 def mlp(widths: Sequence[int], dropout: float) -> nn.Sequential:
@@ -34,20 +53,28 @@ class JointInitNet(nn.Module):
         hidden: the MLP's hidden widths (published 128, 256, 128).
         dropout: dropout after each hidden layer (published 0.1).
         traj_dim: width of the trajectory feature (252).
+        length_scale: metres per network length unit (see the module docstring).
     """
 
     def __init__(self, object_hidden: Sequence[int] = (64, 128), object_dim: int = 64,
                  hidden: Sequence[int] = (128, 256, 128), dropout: float = 0.1,
-                 traj_dim: int = TRAJ_DIM) -> None:
+                 traj_dim: int = TRAJ_DIM, length_scale: float = 0.1) -> None:
         super().__init__()
+        if not length_scale > 0:
+            raise ValueError(f"length_scale must be positive, got {length_scale}")
         self.config = {"object_hidden": list(object_hidden), "object_dim": object_dim,
-                       "hidden": list(hidden), "dropout": dropout, "traj_dim": traj_dim}
+                       "hidden": list(hidden), "dropout": dropout, "traj_dim": traj_dim,
+                       "length_scale": length_scale}
+        self.length_scale = length_scale
+        traj_scale = torch.where(trajectory_length_mask(traj_dim), 1.0 / length_scale, 1.0)
+        self.register_buffer("traj_scale", traj_scale, persistent=False)
         self.object_encoder = ObjectEncoder(object_hidden, object_dim)
         self.head = mlp((object_dim + traj_dim, *hidden, (NUM_JOINTS - 1) * 3), dropout)
 
     def forward(self, traj: torch.Tensor, cube: torch.Tensor, cube_valid: torch.Tensor) -> torch.Tensor:
         """traj (B,T,252); cube (B,T,N,6) metres, wrist frame; cube_valid (B,T) bool
         -> joints (B,T,21,3) metres in the wrist frame, joint 0 exactly 0."""
-        feature = self.object_encoder(cube, cube_valid)
-        out = self.head(torch.cat([feature, traj], -1)).unflatten(-1, (NUM_JOINTS - 1, 3))
+        scale = self.length_scale
+        feature = self.object_encoder(torch.cat([cube[..., :3] / scale, cube[..., 3:]], -1), cube_valid)
+        out = self.head(torch.cat([feature, traj * self.traj_scale], -1)).unflatten(-1, (NUM_JOINTS - 1, 3)) * scale
         return torch.cat([out.new_zeros(out.shape[:-2] + (1, 3)), out], -2)

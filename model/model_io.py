@@ -31,7 +31,9 @@ def build_model(kind: str, config: dict) -> nn.Module:
     kinds = model_kinds()
     if kind not in kinds:
         raise ModelFileError(f"unknown model kind {kind!r}; known: {', '.join(kinds)}")
-    return kinds[kind](**config)
+    # files written before the networks took lengths in units of length_scale worked in
+    # metres: read them as such rather than with today's default scale
+    return kinds[kind](**{"length_scale": 1.0, **config})
 
 
 def model_record(model: nn.Module) -> dict:

@@ -145,7 +145,8 @@ def start_at_mean_pose(model: JointInitNet, joints: np.ndarray, weight_scale: fl
     ``weight_scale``. PyTorch's default init of that layer puts the first outputs tens of
     centimetres off (a first-epoch loss 50x the mean pose's)."""
     with torch.no_grad():
-        model.head[-1].bias.copy_(torch.as_tensor(np.asarray(joints)[1:].reshape(-1), dtype=torch.float32))
+        bias = np.asarray(joints)[1:].reshape(-1) / model.length_scale  # the head's output is in length units
+        model.head[-1].bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
         model.head[-1].weight.mul_(weight_scale)
 
 
@@ -165,7 +166,7 @@ def build_disp_net(template_joints, params: DispTrainParams, use_sensor: bool) -
     model = JointDisplacementNet(template_joints, **disp_net_profile(params.profile),
                                  use_attention=params.use_attention, use_sensor=use_sensor)
     # start near zero displacement (the default init of the output layer moves the joints
-    # by decimetres); exactly zero, and untrained, when disabled
+    # by about one length_scale); exactly zero, and untrained, when disabled
     with torch.no_grad():
         model.out.weight.mul_(0.01 if params.enabled else 0.0)
         model.out.bias.zero_()

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 import pytest
 import torch
 
 from model.disp_net import (JointDisplacementNet, parent_frame_offsets, positional_encoding_2d,
                             template_joints)
-from model.init_net import JointInitNet
-from model.model_io import ModelFileError, load_model, save_model
+from model.init_net import JointInitNet, trajectory_length_mask
+from model.model_io import ModelFileError, load_model, model_record, save_model
 from model.profiles import disp_net_profile, init_net_profile
 from model.pointnet import JointPointNet, ObjectEncoder
 from pipeline.geometry.rotations import axis_angle_to_matrix
@@ -105,6 +107,49 @@ def test_init_net_shapes_and_fixed_wrist():
     assert out[..., 1:, :].abs().sum() > 0
 
 
+def test_init_net_length_scale_is_a_change_of_units():
+    """Same weights, length_scale times c, cube points and the trajectory's length channels
+    times c (normals and rotations kept): the joints come out times c."""
+    torch.manual_seed(0)
+    net = JointInitNet(**init_net_profile("default")).eval()
+    c = 2.5
+    big = JointInitNet(**{**init_net_profile("default"), "length_scale": net.length_scale * c}).eval()
+    big.load_state_dict(net.state_dict())
+    traj, cube = torch.randn(2, 4, 252) * 0.1, torch.randn(2, 4, 32, 6) * 0.05
+    valid = torch.ones(2, 4, dtype=torch.bool)
+    mask = trajectory_length_mask()
+    traj_big = torch.where(mask, traj * c, traj)
+    cube_big = torch.cat([cube[..., :3] * c, cube[..., 3:]], -1)
+    assert torch.allclose(big(traj_big, cube_big, valid), net(traj, cube, valid) * c, atol=1e-5)
+
+
+def test_trajectory_length_mask_matches_the_feature():
+    """Scaling the world (wrist path and nearest points) by c scales exactly the masked
+    channels of pipeline.data.frames.trajectory_features."""
+    from pipeline.data.frames import trajectory_features
+    from pipeline.geometry.rotations import axis_angle_to_matrix as aa
+
+    g = torch.Generator().manual_seed(1)
+    pos, near = torch.randn(40, 3, generator=g).numpy(), torch.randn(40, 3, generator=g).numpy()
+    rot = aa(torch.randn(40, 3, generator=g)).numpy()
+    f1, f2 = trajectory_features(pos, rot, near), trajectory_features(3 * pos, rot, 3 * near)
+    mask = trajectory_length_mask().numpy()
+    assert mask.sum() == 126
+    assert np.allclose(f2[:, mask], 3 * f1[:, mask], atol=1e-5) and np.allclose(f2[:, ~mask], f1[:, ~mask], atol=1e-6)
+    assert np.abs(f1[:, mask]).max() > 0.1
+
+
+def test_start_at_mean_pose_outputs_the_given_joints():
+    from model.training import start_at_mean_pose
+
+    joints = torch.randn(21, 3).numpy() * 0.05
+    joints[0] = 0
+    net = JointInitNet(**init_net_profile("default")).eval()
+    start_at_mean_pose(net, joints, weight_scale=0.0)
+    out = net(torch.randn(1, 3, 252), torch.randn(1, 3, 16, 6), torch.ones(1, 3, dtype=torch.bool))
+    assert torch.allclose(out, torch.as_tensor(joints, dtype=torch.float32).expand(1, 3, 21, 3), atol=1e-6)
+
+
 def test_positional_encoding_known_values():
     pe = positional_encoding_2d(7, 21, 8)
     assert pe.shape == (7, 21, 8)
@@ -143,8 +188,9 @@ def test_disp_net_default_and_paper_profiles_build(template):
 
 
 def test_displacement_is_rotated_back_by_the_parent_rotation(template):
-    """Zero point features and a hand-set output Linear (d̄_k = v for every joint): joint k
-    moves by G_pa(k) v, G from forward kinematics of the known local rotations."""
+    """Zero point features and a hand-set output Linear (d̄_k = v network units for every
+    joint): joint k moves by G_pa(k) v length_scale, G from forward kinematics of the known
+    local rotations."""
     net = JointDisplacementNet(template, **{**SMALL_DISP, "use_sensor": False}).eval()
     v = torch.tensor([0.003, -0.002, 0.005])
     with torch.no_grad():
@@ -154,10 +200,29 @@ def test_displacement_is_rotated_back_by_the_parent_rotation(template):
     init = joints.reshape(2, 3, 21, 3)
     sphere, mask = _sphere_batch(2, 3)
     out = net(init, sphere, mask)
-    expected = (rot[:, list(PARENTS_21[1:])] @ v).reshape(2, 3, 20, 3)
+    expected = (rot[:, list(PARENTS_21[1:])] @ v).reshape(2, 3, 20, 3) * net.length_scale
     assert torch.allclose(out.displacement[..., 1:, :], expected, atol=1e-5)
     assert torch.allclose(out.joints[..., 1:, :], init[..., 1:, :] + expected, atol=1e-5)
     assert torch.equal(out.joints[..., 0, :], init[..., 0, :])
+
+
+def test_length_scale_is_a_change_of_units(template):
+    """Inputs, embeddings and output all pass through length_scale: the same weights with
+    the scale multiplied by c, fed the hand and the sensor points scaled by c (normals
+    kept), give the displacement scaled by c. Fails if any length skips the scaling."""
+    torch.manual_seed(0)
+    net = JointDisplacementNet(template, **SMALL_DISP).eval()
+    c = 3.0
+    big = JointDisplacementNet(template * c, **{**SMALL_DISP, "length_scale": net.length_scale * c}).eval()
+    big.load_state_dict(net.state_dict())
+    init = _twist_free_fk(template, 6, seed=6)[0].reshape(2, 3, 21, 3)
+    sphere, mask = _sphere_batch(2, 3)
+    scaled = torch.cat([sphere[..., :3] * c, sphere[..., 3:]], -1)
+    out, out_big = net(init, sphere, mask), big(init * c, scaled, mask)
+    assert out.displacement.abs().max() > 1e-4
+    assert torch.allclose(out_big.displacement, out.displacement * c, atol=1e-6)
+    with pytest.raises(ValueError, match="length_scale"):
+        JointDisplacementNet(template, length_scale=0.0)
 
 
 def test_sensor_off_equals_empty_sensor(template):
@@ -182,6 +247,16 @@ def test_model_file_round_trip(template, tmp_path):
     assert torch.equal(loaded(init, *batch).joints, net(init, *batch).joints)
     init_net = JointInitNet(**init_net_profile("default")).eval()
     assert load_model(save_model(init_net, tmp_path / "init.pt")).config == init_net.config
+
+
+def test_model_file_without_length_scale_is_read_in_metres(template, tmp_path):
+    """A file of the networks before length_scale (config without the key) rebuilds the
+    network it was: lengths in metres (scale 1), not today's default."""
+    for net in (JointDisplacementNet(template, **SMALL_DISP), JointInitNet(**init_net_profile("default"))):
+        record = model_record(net)
+        del record["config"]["length_scale"]
+        torch.save(record, tmp_path / "old.pt")
+        assert load_model(tmp_path / "old.pt").length_scale == 1.0
 
 
 def test_model_file_errors(tmp_path):

@@ -72,10 +72,12 @@ def test_disp_net_overfits_a_tiny_batch(tmp_path, open_hand):
     seed_everything(0)
     model = JointDisplacementNet(template_joints(HandModel(open_hand)), point_widths=(16, 32, 16),
                                  embed_widths=(16, 16), heads=2, blocks=1, ffn=32, dropout=0.0)
-    config = TrainConfig(epochs=40, batch_size=2, lr=1e-2, t0=1000, eta_min=1e-2)
-    result = train(model, WindowSet(2), disp_batch_loss, config, tmp_path, progress=False)
-    losses = [h["train/loss"] for h in result.history]
-    assert losses[-1] < losses[0] / 10
+    # one step per epoch; the reference is the loss of zero displacement (the init noise)
+    config = TrainConfig(epochs=300, batch_size=2, lr=3e-3, t0=1000, eta_min=3e-3)
+    data = WindowSet(2)
+    zero = float(torch.stack([((d["init_joints"] - d["joints"])[:, 1:] ** 2).mean() for d in data.items]).mean())
+    result = train(model, data, disp_batch_loss, config, tmp_path, progress=False)
+    assert result.history[-1]["train/loss"] < zero / 100
 
 
 def _read_tsv(path):
