@@ -103,11 +103,12 @@ train_init:
   stride: 10               # non-overlapping: each frame once an epoch (paper: 15)
   threads: 1               # torch threads (on a shared 2-core box 1 is faster than 2; model/bench.py)
   workers: 0               # DataLoader processes
-  cache_segments: 256      # decoded segments kept in memory (~60 KB each here)
+  cache_segments: 1024     # decoded segments kept in memory (~60 KB each here; all of the default
+                           # data's 565: reading them again each epoch took 13 of 33 s)
 
 init_joints:
-  train_mode: none         # none | noise | kfold: how the train split's joints are made test-like (README)
-  folds: 3                 # kfold: models trained on the other folds' objects predict each fold
+  train_mode: kfold        # none | noise | kfold: how the train split's joints are made test-like (README)
+  folds: 2                 # kfold: models trained on the other folds' objects predict each fold
   seed: 0
   chunk_frames: 512
   threads: 1
@@ -129,7 +130,7 @@ train_disp:
   stride: 15
   threads: 1
   workers: 0
-  cache_segments: 256      # decoded segments kept in memory (~650 KB each at k = 64)
+  cache_segments: 1024     # decoded segments kept in memory (~650 KB each at k = 64: 370 MB for all 565)
 
 # Inference on the held-out splits (stages predict -> fit_mano -> evaluate; also `gears predict`).
 # The sensor settings come from frames.fps and sensor.cube / sensor.sphere, as in training.
