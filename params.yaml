@@ -117,6 +117,7 @@ train_disp:
   enabled: true            # false: no displacement network (Table 3: w/o displacement)
   profile: default         # default (CPU: d=64, 1 block) | paper (d=256, 4 heads, 2 blocks)
   use_attention: true      # false: per-token MLP layers instead of attention (Table 3)
+  loss: distance           # distance: mean joint distance (m, the MPJPE) | mse: the paper's squared error (README)
   select_best: true        # keep the weights with the lowest val loss, the untrained start (zero
                            # displacement) included: the network must beat the initializer on unseen objects
   epochs: 6

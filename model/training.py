@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ import torch
 from model.dataset import WindowDataset
 from model.disp_net import JointDisplacementNet
 from model.init_net import JointInitNet
-from model.losses import disp_batch_loss, init_batch_loss
+from model.losses import DISP_LOSSES, disp_batch_loss, init_batch_loss
 from model.profiles import disp_net_profile, init_net_profile
 from model.train import TrainConfig, TrainResult, seed_everything, train
 from pipeline.data.feature_cache import check_schema, column_array, read_sequences
@@ -62,6 +63,7 @@ class DispTrainParams:
     enabled: bool = True
     profile: str = "default"
     use_attention: bool = True
+    loss: str = "mse"            # mse (the paper's) | distance (mean joint distance): model.losses.DISP_LOSSES
     select_best: bool = True
     epochs: int = 4
     batch_size: int = 16
@@ -187,8 +189,10 @@ def train_disp_net(frames_dir: str | Path, cube_dir: str | Path, sphere_dir: str
     if not len(sets[0]):
         raise ValueError(f"{frames_dir}: no training windows of {params.window} frames")
     model = build_disp_net(template_joints, params, use_sensor=sphere_radius(frames_dir, sphere_dir) > 0)
-    tag = cache_fingerprint(frames_dir, sphere_dir)
-    return train(model, sets[0], disp_batch_loss, train_config(params), run_dir,
+    if params.loss not in DISP_LOSSES:
+        raise ValueError(f"train_disp.loss must be one of {', '.join(DISP_LOSSES)}, got {params.loss!r}")
+    tag = cache_fingerprint(frames_dir, sphere_dir) + f"|loss={params.loss}"
+    return train(model, sets[0], partial(disp_batch_loss, kind=params.loss), train_config(params), run_dir,
                  val_dataset=sets[1] if len(sets[1]) else None, live_dir=live_dir, model_name="disp.pt",
                  progress=progress, data_tag=tag)
 

@@ -41,3 +41,28 @@ def test_gears_loss_is_the_half_half_sum():
     disp = torch.full_like(gt, -0.01)  # halves it
     expected = 0.5 * 0.02**2 + 0.5 * 0.01**2
     assert torch.allclose(gears_loss(init, disp, gt), torch.tensor(expected))
+
+
+def test_joint_distance_loss_known_value():
+    """One joint of 2 x 20 scored off by (0.03, 0.04, 0) -> 0.05 m; the wrist is not scored."""
+    from model.losses import joint_distance_loss
+
+    gt = _gt()
+    pred = gt.clone()
+    pred[..., 0, :] = 5.0
+    pred[0, 1, 4, :2] += torch.tensor([0.03, 0.04])
+    assert torch.allclose(joint_distance_loss(pred, gt), torch.tensor(0.05 / 40), atol=2e-6)  # the 1e-6 m floor of zero-error joints
+    disp = torch.zeros_like(gt).requires_grad_(True)
+    loss = disp_loss(pred, disp, gt, kind="distance")
+    assert torch.allclose(loss, torch.tensor(0.05 / 40), atol=2e-6)  # the 1e-6 m floor of zero-error joints
+    loss.backward()
+    assert torch.isfinite(disp.grad).all()  # zero-error joints included
+    assert torch.allclose(disp.grad[0, 1, 4], torch.tensor([0.6, 0.8, 0.0]) / 40, atol=1e-6)
+
+
+def test_disp_loss_unknown_kind():
+    import pytest
+
+    gt = _gt()
+    with pytest.raises(ValueError, match="unknown displacement loss"):
+        disp_loss(gt, torch.zeros_like(gt), gt, kind="l3")

@@ -20,7 +20,7 @@ from model.disp_net import template_joints
 from model.init_joints import (NoiseModel, add_noise, ar1_noise, calibrate_noise, ground_truth, kfold_groups,
                                predict_segment, residual_moments)
 from model.model_io import load_model
-from model.training import InitTrainParams, train_init_net
+from model.training import DispTrainParams, InitTrainParams, train_disp_net, train_init_net
 from pipeline.data.feature_cache import check_schema, column_array, read_sequences
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
@@ -129,6 +129,21 @@ def test_the_stages_write_models_logs_and_metrics(trained):
     assert disp["val"]["init_mpjpe_mm"] > 0 and disp["val"]["refined_mpjpe_mm"] > 0
     metrics = json.loads((trained / "metrics/init_joints.json").read_text())
     assert metrics["train_mode"] == "noise" and metrics["noise_sigma_mm"] >= 0
+
+
+def test_disp_checkpoint_of_another_loss_is_not_resumed(trained, tmp_path, open_hand):
+    """The stage's checkpoint resumes under the same loss (nothing left to train) and is set
+    aside under another one."""
+    template = template_joints(HandModel(open_hand))
+    params = load_params(trained / "params.yaml")["train_disp"]
+    for loss, resumed in ((params["loss"], True), ("mse" if params["loss"] != "mse" else "distance", False)):
+        run = tmp_path / loss
+        shutil.copytree(trained / "models/checkpoints/train_disp", run)
+        cfg = dataclass_params(DispTrainParams, {**params, "loss": loss}, "train_disp")
+        result = train_disp_net(trained / "data/frames", trained / "data/cube", trained / "data/sphere", template, cfg,
+                                run, live_dir=tmp_path / f"live_{loss}", progress=False)
+        assert len(result.history) == TINY_DISP["epochs"]
+        assert (run / "checkpoint.stale.pt").exists() is not resumed
 
 
 def test_init_joints_line_up_with_the_frames_and_only_train_gets_noise(trained):
