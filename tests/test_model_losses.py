@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
-from model.losses import disp_loss, gears_loss, init_loss
+from model.losses import disp_loss, gears_loss, init_loss, joint_distance_loss
 
 
 def _gt():
@@ -45,8 +46,6 @@ def test_gears_loss_is_the_half_half_sum():
 
 def test_joint_distance_loss_known_value():
     """One joint of 2 x 20 scored off by (0.03, 0.04, 0) -> 0.05 m; the wrist is not scored."""
-    from model.losses import joint_distance_loss
-
     gt = _gt()
     pred = gt.clone()
     pred[..., 0, :] = 5.0
@@ -61,8 +60,6 @@ def test_joint_distance_loss_known_value():
 
 
 def test_disp_loss_unknown_kind():
-    import pytest
-
     gt = _gt()
     with pytest.raises(ValueError, match="unknown displacement loss"):
         disp_loss(gt, torch.zeros_like(gt), gt, kind="l3")

@@ -14,7 +14,9 @@ from model.disp_net import (JointDisplacementNet, parent_frame_offsets, position
 from model.init_net import JointInitNet, trajectory_length_mask
 from model.model_io import ModelFileError, load_model, model_record, save_model
 from model.profiles import disp_net_profile, init_net_profile
+from model.training import start_at_mean_pose
 from model.pointnet import JointPointNet, ObjectEncoder
+from pipeline.data.frames import trajectory_features
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.kinematic_tree import CHILD_21, PARENTS_21
 from pipeline.hand.layer import HandModel
@@ -126,12 +128,9 @@ def test_init_net_length_scale_is_a_change_of_units():
 def test_trajectory_length_mask_matches_the_feature():
     """Scaling the world (wrist path and nearest points) by c scales exactly the masked
     channels of pipeline.data.frames.trajectory_features."""
-    from pipeline.data.frames import trajectory_features
-    from pipeline.geometry.rotations import axis_angle_to_matrix as aa
-
     g = torch.Generator().manual_seed(1)
     pos, near = torch.randn(40, 3, generator=g).numpy(), torch.randn(40, 3, generator=g).numpy()
-    rot = aa(torch.randn(40, 3, generator=g)).numpy()
+    rot = axis_angle_to_matrix(torch.randn(40, 3, generator=g)).numpy()
     f1, f2 = trajectory_features(pos, rot, near), trajectory_features(3 * pos, rot, 3 * near)
     mask = trajectory_length_mask().numpy()
     assert mask.sum() == 126
@@ -140,8 +139,6 @@ def test_trajectory_length_mask_matches_the_feature():
 
 
 def test_start_at_mean_pose_outputs_the_given_joints():
-    from model.training import start_at_mean_pose
-
     joints = torch.randn(21, 3).numpy() * 0.05
     joints[0] = 0
     net = JointInitNet(**init_net_profile("default")).eval()
