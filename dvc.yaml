@@ -291,6 +291,8 @@ stages:
     - model/fit_mano.py
     - model/predictions.py
     - model/inference.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/object_field.py
     - pipeline/hand
     params:
     - hand.model_path

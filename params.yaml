@@ -151,6 +151,9 @@ fit_mano:
   pose: 0.01
   smooth: 0.1
   accel: 0.01
+  penetration: 3.0          # weight of the hand's depth inside the object (mm^2 per vertex and frame; 0: the
+                            # paper's joints-only fit; README "MANO fitting")
+  penetration_steps: 2      # L-BFGS outer steps with the penetration term, after the joint fit
   threads: 1
 
 evaluate:

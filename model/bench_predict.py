@@ -4,7 +4,8 @@ The window is the first ``frames`` frames of the first test segment of the frame
 (its object mesh, as the segment sees it) when there is one, else a hand approaching a
 10 cm box. The networks come from ``model_dir`` (init.pt, disp.pt) when present, else
 untrained default-profile ones (the same cost). Prints the median and best of ``repeats``
-runs of :meth:`GearsPredictor.predict`, and of the fit alone on the same target.
+runs of :meth:`GearsPredictor.predict`, and of the fit alone on the same target (with the
+object's distance grid, as in the method).
 """
 
 from __future__ import annotations
@@ -18,12 +19,12 @@ import torch
 import trimesh
 
 from model.disp_net import JointDisplacementNet, template_joints
-from model.inference import GearsPredictor, InferenceParams, Trajectory, fit_hand
+from model.fit_mano import ObjectTrack
+from model.inference import GearsPredictor, InferenceParams, Trajectory, canonical_scene, fit_hand
 from model.init_net import JointInitNet
 from model.predict_io import load_predictor
-from model.predictions import read_segment, split_sequences
+from model.predictions import read_segment, segment_object_mesh, split_sequences
 from model.profiles import disp_net_profile, init_net_profile
-from model.scoring import segment_object_mesh
 from pipeline.geometry.rotations import matrix_to_axis_angle
 from pipeline.hand.layer import load_hand_model
 
@@ -59,11 +60,11 @@ def _timed(fn, repeats: int) -> tuple[float, float, object]:
 
 
 def run_predict_bench(model_dir: str | Path, hand_path: str | Path, frames_dir: str | Path, threads: int = 1,
-                      repeats: int = 5, frames: int = 30) -> dict:
-    """Run and print the benchmark; returns the figures (seconds)."""
+                      repeats: int = 5, frames: int = 30, params: InferenceParams = InferenceParams()) -> dict:
+    """Run and print the benchmark with the inference settings ``params`` (``gears``
+    passes params.yaml's); returns the figures (seconds)."""
     torch.set_num_threads(threads)
     model_dir = Path(model_dir)
-    params = InferenceParams()
     if (model_dir / "init.pt").is_file() and (model_dir / "disp.pt").is_file():
         predictor, nets = load_predictor(model_dir, hand_path, params), f"trained ({model_dir})"
     else:
@@ -76,10 +77,17 @@ def run_predict_bench(model_dir: str | Path, hand_path: str | Path, frames_dir: 
     traj, mesh, what = bench_window(frames_dir, frames)
     med, best, pred = _timed(lambda: predictor.predict(traj, mesh, "bench"), repeats)
     target = pred.network_joints
-    fit_med, fit_best, _ = _timed(lambda: fit_hand(predictor.hand, target, params.fit), repeats)
+    scene = canonical_scene(traj, params.fps)
+
+    def fit_alone():
+        track = ObjectTrack.from_mesh(mesh, scene.object_rot, scene.object_transl)
+        return fit_hand(predictor.hand, target, params.fit, track)
+
+    fit_med, fit_best, _ = _timed(fit_alone, repeats)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s); {nets} networks; "
           f"window: {traj.num_frames} frames of {what} ({len(mesh.faces)} object faces)")
     print(f"  whole method (sensors, networks, MANO fit, mesh): median {med:.3f} s, best {best:.3f} s")
-    print(f"  of which the MANO fit alone:                      median {fit_med:.3f} s, best {fit_best:.3f} s")
+    print(f"  of which the MANO fit alone (penetration {params.fit.penetration:g}): "
+          f"median {fit_med:.3f} s, best {fit_best:.3f} s")
     print(f"  fit error {pred.fit_error_mm:.2f} mm")
     return {"median_s": med, "best_s": best, "fit_median_s": fit_med, "fit_best_s": fit_best}

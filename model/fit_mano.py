@@ -7,27 +7,47 @@ a 1 mm^2 joint error; poses in radians):
         + w_beta |beta|^2 + w_pose sum_t |theta_t|^2 + w_smooth sum_t |theta_{t+1} - theta_t|^2
         + w_accel sum_t sum_j |J_{t+1,j} - 2 J_tj + J_{t-1,j}|
 
+and, when the object is given (:class:`ObjectTrack`) and ``w_pen`` > 0, a penetration term
+over the hand's vertices v (their signed distance d_tv to the object, mm, negative inside):
+
+    + w_pen sum_t sum_v min(d_tv, 0)^2
+
 with one beta per sequence and theta_t the 45-D articulation (flat_hand_mean convention:
 0 is the flat hand); the global orientation is fitted but not regularized (its axis-angle
 wraps at pi). Start values (:func:`initial_parameters`): rotations from analytic IK
 (twist-free, the root from the palm), then the shape and translations in closed form for
-those rotations (joints are linear in them), twice over; then L-BFGS. During the optimization only the 16 joints and the 5 fingertip vertices
-are posed (:func:`posed_joints`); the full mesh is posed once at the end.
+those rotations (joints are linear in them), twice over; then L-BFGS on the joint energy.
+During the optimization only the 16 joints and the 5 fingertip vertices are posed
+(:func:`posed_joints`); the full mesh is posed once at the end.
+
+The penetration term (not in the paper, whose fit sees the joints only: a hand fitted to
+joints a few millimetres off puts fingers inside the object) then runs ``penetration_steps``
+more L-BFGS steps on the whole energy. The object's signed distance is sampled once on a
+2 mm lattice over the part of the object the hand can reach (:class:`DistanceGrid`), and
+each step poses only the vertices that came within 1 cm of the object in some frame.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
+import numpy as np
 import torch
+import trimesh
 
-from pipeline.geometry.rotations import matrix_to_axis_angle
+from pipeline.geometry.distance_grid import DistanceGrid
+from pipeline.geometry.object_field import ObjectField
+from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from pipeline.hand.ik import analytic_ik
-from pipeline.hand.kinematic_tree import NUM_JOINTS
 from pipeline.hand.joints import JointModel, posed_joints
+from pipeline.hand.kinematic_tree import NUM_JOINTS, PARENTS_16
 from pipeline.hand.layer import HandModel
+from pipeline.hand.lbs import blend_shapes, forward_kinematics, pose_offsets, skin
 
 PALM_JOINTS = (1, 4, 7, 10)  # finger bases: moved by the root rotation only
+GRID_PITCH = 0.002  # m: lattice of the object's signed distance for the penetration term
+REACH = 0.01        # m: vertices nearer the object than this in some frame enter the term
 
 
 class FitInputError(ValueError):
@@ -42,6 +62,46 @@ class FitWeights:
     pose: float = 1e-2
     smooth: float = 1e-1
     accel: float = 1e-2
+    penetration: float = 0.0
+
+
+@dataclass(frozen=True)
+class ObjectTrack:
+    """The object a hand sequence interacts with, for the penetration term.
+
+    signed_distance: (N,3) points in the object's frame -> (N,) metres, negative inside;
+    bounds (2,3) m: the object's box in that frame; rotations (T,3,3), translations (T,3):
+    the object's pose per frame (world point = R_t p + t_t), in the fit's world."""
+
+    signed_distance: Callable[[np.ndarray], np.ndarray]
+    bounds: np.ndarray
+    rotations: np.ndarray
+    translations: np.ndarray
+
+    @classmethod
+    def from_mesh(cls, mesh: trimesh.Trimesh, rotations: np.ndarray, translations: np.ndarray) -> "ObjectTrack":
+        """The track of ``mesh`` (its own frame, metres; exact distances from open3d)."""
+        return cls(ObjectField(mesh).signed_distance, np.asarray(mesh.bounds, np.float64),
+                   np.asarray(rotations, np.float64), np.asarray(translations, np.float64))
+
+
+@dataclass(frozen=True)
+class _Penetration:
+    """The penetration term of some L-BFGS steps: the object's distance grid (its frame),
+    its poses (T,3,3), (T,3) as tensors, and the weight."""
+
+    grid: DistanceGrid
+    rotations: torch.Tensor
+    translations: torch.Tensor
+    weight: float
+    vertices: _VertexSubset
+
+    def energy(self, model: JointModel, betas: torch.Tensor, full_pose: torch.Tensor,
+               transl: torch.Tensor) -> torch.Tensor:
+        """w sum min(d, 0)^2 over the subset's posed vertices, d in mm."""
+        points = self.vertices.posed(model, betas, full_pose, transl)
+        depth = (self.grid(_object_frame(points, self.rotations, self.translations)) * 1000.0).clamp(max=0.0)
+        return self.weight * (depth ** 2).sum()
 
 
 @dataclass
@@ -119,10 +179,15 @@ def initial_parameters(hand: HandModel, model: JointModel, target: torch.Tensor,
     return betas, orient, pose, transl
 
 
-def _energy(model: JointModel, target_mm: torch.Tensor, betas, orient, pose, transl, w: FitWeights) -> torch.Tensor:
+def _energy(model: JointModel, target_mm: torch.Tensor, betas, orient, pose, transl, w: FitWeights,
+            penetration: _Penetration | None = None) -> torch.Tensor:
+    """The fitting energy (module docstring), the penetration term with ``penetration``."""
     frames = target_mm.shape[0]
-    joints = posed_joints(model, betas, torch.cat([orient, pose], -1), transl) * 1000.0
+    full_pose = torch.cat([orient, pose], -1)
+    joints = posed_joints(model, betas, full_pose, transl) * 1000.0
     energy = ((joints - target_mm) ** 2).sum()
+    if penetration is not None:
+        energy = energy + penetration.energy(model, betas, full_pose, transl)
     energy = energy + w.betas * (betas ** 2).sum() + w.pose * (pose ** 2).sum()
     if frames > 1:
         energy = energy + w.smooth * ((pose[1:] - pose[:-1]) ** 2).sum()
@@ -132,13 +197,60 @@ def _energy(model: JointModel, target_mm: torch.Tensor, betas, orient, pose, tra
     return energy
 
 
+@dataclass(frozen=True)
+class _VertexSubset:
+    """Some of the hand's vertices, reduced to what skinning them needs: template (P,3),
+    shapedirs (P,3,S), posedirs (P,3,135), weights (P,16)."""
+
+    template: torch.Tensor
+    shapedirs: torch.Tensor
+    posedirs: torch.Tensor
+    weights: torch.Tensor
+
+    @classmethod
+    def of(cls, hand: HandModel, ids: torch.Tensor) -> "_VertexSubset":
+        return cls(hand.v_template[ids], hand.shapedirs[ids], hand.posedirs[ids], hand.weights[ids])
+
+    def posed(self, model: JointModel, betas: torch.Tensor, full_pose: torch.Tensor,
+              transl: torch.Tensor) -> torch.Tensor:
+        """The vertices posed as :class:`HandModel` poses them (MANO's blend shapes and
+        linear blend skinning on the rest joints of ``model``). betas (1,S), full_pose
+        (T,48), transl (T,3) -> (T,P,3) m."""
+        batch = full_pose.shape[0]
+        betas = betas.expand(batch, -1)
+        rest = model.rest_joints + blend_shapes(betas, model.joint_shapedirs[..., : betas.shape[-1]])
+        rot = axis_angle_to_matrix(full_pose.reshape(batch, -1, 3))
+        shaped = self.template + blend_shapes(betas, self.shapedirs[..., : betas.shape[-1]]) + pose_offsets(rot, self.posedirs)
+        return skin(shaped, forward_kinematics(rot, rest, PARENTS_16), rest, self.weights) + transl[:, None]
+
+
+def _object_frame(points: torch.Tensor, rotations: torch.Tensor, translations: torch.Tensor) -> torch.Tensor:
+    """World points (T,P,3) -> the object's frame at each frame: R_t^T (p - t_t)."""
+    return torch.einsum("tpi,tij->tpj", points - translations[:, None], rotations)
+
+
+def _penetration_grid(obj: ObjectTrack, local_vertices: torch.Tensor) -> DistanceGrid | None:
+    """The object's distance grid over the box where the hand's vertices (T,V,3, object
+    frame) come within ``REACH`` of the object's box; None when they never do."""
+    verts = local_vertices.detach().double().reshape(-1, 3).numpy()
+    margin = 2 * GRID_PITCH
+    lo = np.maximum(verts.min(0) - REACH, obj.bounds[0] - margin)
+    hi = np.minimum(verts.max(0) + REACH, obj.bounds[1] + margin)
+    if np.any(lo >= hi):
+        return None
+    return DistanceGrid.sample(obj.signed_distance, lo, hi, GRID_PITCH, local_vertices.dtype)
+
+
 def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights = FitWeights(), *,
              optimizer: str = "lbfgs", iterations: int = 5, lr: float = 0.01,
-             init_from_ik: bool = True) -> FitResult:
+             init_from_ik: bool = True, obj: ObjectTrack | None = None,
+             penetration_steps: int = 2) -> FitResult:
     """Fit one sequence. hand: a full-pose, flat_hand_mean :class:`HandModel`;
     target_joints (T,21,3) metres (any frame). ``optimizer`` "lbfgs" (``iterations`` outer
     steps of up to 10 inner iterations, strong-Wolfe line search) or "adam" (``iterations``
-    steps at ``lr``). ``init_from_ik=False`` starts from the flat hand at the wrist."""
+    steps at ``lr``). ``init_from_ik=False`` starts from the flat hand at the wrist.
+    ``obj`` (same world and frames as the targets) with ``weights.penetration`` > 0 adds
+    the penetration term for ``penetration_steps`` L-BFGS steps after the joint fit."""
     if target_joints.dim() != 3 or target_joints.shape[1:] != (NUM_JOINTS, 3):
         raise FitInputError(f"target joints must have shape (T, 21, 3), got {tuple(target_joints.shape)}")
     if not torch.isfinite(target_joints).all():
@@ -148,6 +260,9 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
     dtype = hand.v_template.dtype
     target = target_joints.to(dtype=dtype, device=hand.v_template.device)
     frames = target.shape[0]
+    if obj is not None and (obj.rotations.shape != (frames, 3, 3) or obj.translations.shape != (frames, 3)):
+        raise FitInputError(f"object poses must have shapes ({frames}, 3, 3) and ({frames}, 3), got "
+                            f"{tuple(obj.rotations.shape)} and {tuple(obj.translations.shape)}")
     joint_model = JointModel.from_hand(hand)
     with torch.no_grad():
         if init_from_ik:
@@ -160,23 +275,40 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
     for p in params:
         p.requires_grad_(True)
     target_mm = target * 1000.0
+    penetration = None
 
     def closure() -> torch.Tensor:
         opt.zero_grad(set_to_none=True)
-        energy = _energy(joint_model, target_mm, *params, weights)
+        energy = _energy(joint_model, target_mm, *params, weights, penetration)
         energy.backward()
         return energy
 
-    if optimizer == "lbfgs":
-        opt = torch.optim.LBFGS(params, lr=1.0, max_iter=10, history_size=20, line_search_fn="strong_wolfe",
-                                tolerance_grad=1e-9, tolerance_change=1e-12)
-    else:
-        opt = torch.optim.Adam(params, lr=lr)
+    def lbfgs() -> torch.optim.LBFGS:
+        return torch.optim.LBFGS(params, lr=1.0, max_iter=10, history_size=20, line_search_fn="strong_wolfe",
+                                 tolerance_grad=1e-9, tolerance_change=1e-12)
+
+    opt = lbfgs() if optimizer == "lbfgs" else torch.optim.Adam(params, lr=lr)
     for _ in range(iterations):
         opt.step(closure)
+    if obj is not None and weights.penetration > 0 and penetration_steps > 0:
+        rot = torch.as_tensor(obj.rotations, dtype=dtype)
+        trans = torch.as_tensor(obj.translations, dtype=dtype)
+        with torch.no_grad():
+            verts = _object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices, rot, trans)
+        grid = _penetration_grid(obj, verts)
+        for _ in range(penetration_steps if grid is not None else 0):
+            with torch.no_grad():
+                verts = _object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices,
+                                      rot, trans)
+                ids = torch.nonzero((grid(verts) < REACH).any(0)).reshape(-1)
+            if len(ids) == 0:
+                break
+            penetration = _Penetration(grid, rot, trans, weights.penetration, _VertexSubset.of(hand, ids))
+            opt = lbfgs()
+            opt.step(closure)
     betas, orient, pose, transl = (p.detach() for p in params)
     with torch.no_grad():
-        energy = float(_energy(joint_model, target_mm, betas, orient, pose, transl, weights))
+        energy = float(_energy(joint_model, target_mm, betas, orient, pose, transl, weights, penetration))
         out = hand(orient, pose, betas.expand(frames, -1), transl)
     error = float((out.joints - target).norm(dim=-1).mean()) * 1000.0
     return FitResult(betas[0], orient, pose, transl, out.vertices, out.joints, error, energy)

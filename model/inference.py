@@ -35,7 +35,7 @@ import trimesh
 
 from model.dataset import window_starts
 from model.disp_net import JointDisplacementNet, template_joints
-from model.fit_mano import FitResult, FitWeights, fit_mano
+from model.fit_mano import FitResult, FitWeights, ObjectTrack, fit_mano
 from model.init_net import JointInitNet
 from pipeline.data.frames import (SurfaceQuery, lerp_frames, nearest_object_points, resample_weights,
                                   sequence_seed, slerp_axis_angle, slerp_matrices, trajectory_features)
@@ -54,19 +54,22 @@ class TrajectoryInputError(DataFormatError):
 
 @dataclass(frozen=True)
 class FitParams:
-    """params.yaml ``fit_mano``: iterations (L-BFGS outer steps), the regularizer weights
-    (see :mod:`model.fit_mano`) and threads (torch, set by the caller)."""
+    """params.yaml ``fit_mano``: iterations (L-BFGS outer steps), the regularizer and
+    penetration weights (see :mod:`model.fit_mano`), penetration_steps (L-BFGS steps with
+    the penetration term, after the joint fit) and threads (torch, set by the caller)."""
 
     iterations: int = 5
     betas: float = FitWeights.betas
     pose: float = FitWeights.pose
     smooth: float = FitWeights.smooth
     accel: float = FitWeights.accel
+    penetration: float = FitWeights.penetration
+    penetration_steps: int = 2
     threads: int = 1
 
     @property
     def weights(self) -> FitWeights:
-        return FitWeights(self.betas, self.pose, self.smooth, self.accel)
+        return FitWeights(self.betas, self.pose, self.smooth, self.accel, self.penetration)
 
 
 @dataclass(frozen=True)
@@ -117,10 +120,18 @@ def inference_params(params: dict) -> InferenceParams:
         fit=dataclass_params(FitParams, params.get("fit_mano", {}) or {}, "fit_mano"))
 
 
-def fit_hand(hand: HandModel, joints_world: np.ndarray, fit: FitParams = FitParams()) -> FitResult:
-    """MANO fit (one shape, per-frame pose) of ``hand`` to joints (T,21,3), metres."""
+def fit_hand(hand: HandModel, joints_world: np.ndarray, fit: FitParams = FitParams(),
+             obj: ObjectTrack | None = None) -> FitResult:
+    """MANO fit (one shape, per-frame pose) of ``hand`` to joints (T,21,3), metres; ``obj``:
+    the object in the same world, for the penetration term (``fit.penetration``)."""
     return fit_mano(hand, torch.as_tensor(joints_world, dtype=hand.v_template.dtype), fit.weights,
-                    iterations=fit.iterations)
+                    iterations=fit.iterations, obj=obj, penetration_steps=fit.penetration_steps)
+
+
+def mirrored_mesh(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """``mesh`` mirrored by x -> -x in its own frame, the face winding flipped so that the
+    normals still point out (how a left hand's object is seen in the right-hand world)."""
+    return trimesh.Trimesh(np.asarray(mesh.vertices) * MIRROR, np.asarray(mesh.faces)[:, ::-1], process=False)
 
 
 @dataclass(frozen=True)
@@ -381,7 +392,8 @@ class GearsPredictor:
         feature = trajectory_features(scene.wrist_pos, scene.wrist_rot, nearest)
         joints = self.network_joints(obj, scene, feature, name)
         target = to_world(joints.full, scene.wrist_pos, scene.wrist_rot)
-        fit = fit_hand(self.hand, target, p.fit)
+        track = ObjectTrack.from_mesh(mirrored_mesh(mesh) if mirrored else mesh, scene.object_rot, scene.object_transl)
+        fit = fit_hand(self.hand, target, p.fit, track)
         return self._at_input_rate(fit, target, to_world(joints.init, scene.wrist_pos, scene.wrist_rot), traj)
 
     def _at_input_rate(self, fit: FitResult, target: np.ndarray, init: np.ndarray, traj: Trajectory) -> Prediction:

@@ -20,6 +20,7 @@ all positions in the frames cache's canonical right-hand world, metres):
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,9 +30,12 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
+import trimesh
 from tqdm import tqdm
 
-from model.inference import FitParams, GearsPredictor, Scene, fit_hand, mean_pose_parameters, to_world
+from model.fit_mano import ObjectTrack
+from model.inference import (FitParams, GearsPredictor, Scene, fit_hand, mean_pose_parameters, mirrored_mesh,
+                             to_world)
 from pipeline.data.feature_cache import (CacheError, check_schema, column_array, fixed_list, read_object_samples,
                                          read_row_group, read_sequences, write_row_groups)
 from pipeline.geometry.sensors import MIRROR, ObjectPoints, points_in_frame
@@ -88,6 +92,16 @@ def read_segment(frames_dir: Path, seq: pd.Series, cube_dir: Path | None = None,
                                scene.wrist_rot, scene.wrist_pos).astype(np.float32)
     return SegmentData(str(seq["sequence"]), scene, col["traj"].astype(np.float32), col["joints_local"].reshape(n, 21, 3),
                        col["global_orient"], col["hand_pose"], col["transl"], cube, valid)
+
+
+def segment_object_mesh(frames_dir: Path, name: str, mirrored: bool) -> trimesh.Trimesh:
+    """The object's mesh in its own frame as the segment sees it (mirrored: x -> -x and the
+    face winding flipped, so the normals still point out)."""
+    path = Path(frames_dir) / "objects" / f"{name}.ply"
+    if not path.is_file():
+        raise CacheError(f"{path}: object mesh not found (rerun the frames stage)")
+    mesh = trimesh.load(path, process=False, force="mesh")
+    return mirrored_mesh(mesh) if mirrored else mesh
 
 
 def split_sequences(frames_dir: Path, split: str) -> pd.DataFrame:
@@ -176,15 +190,22 @@ def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | P
     preds = read_variant_table(predictions_path, "predictions").set_index(["variant", "sequence"])
     seqs = split_sequences(frames_dir, split)
     dtype = hand.v_template.dtype
+    distances: dict[tuple[str, bool], tuple] = {}
     tables, stats = [], []
     for _, seq in tqdm(list(seqs.iterrows()), desc=f"fit_mano {split}", unit="segment"):
         seg = read_segment(frames_dir, seq)
         n = len(seg.traj)
+        key = (str(seq["object"]), bool(seq["mirrored"]))
+        if key not in distances:
+            distances[key] = ObjectTrack.from_mesh(segment_object_mesh(frames_dir, *key), np.zeros((0, 3, 3)),
+                                                   np.zeros((0, 3)))
+        track = dataclasses.replace(distances[key], rotations=seg.scene.object_rot,
+                                    translations=seg.scene.object_transl)
         for variant in NETWORK_VARIANTS:
             if (variant, seg.name) not in preds.index:
                 raise CacheError(f"{predictions_path}: no {variant} prediction for {seg.name} (rerun predict)")
             target = preds.loc[(variant, seg.name), "joints"].reshape(n, 21, 3)
-            fit = fit_hand(hand, target, fit_params)
+            fit = fit_hand(hand, target, fit_params, track)
             tables.append(_rows(variant, seg.name, {
                 "global_orient": fit.global_orient.numpy(), "hand_pose": fit.hand_pose.numpy(),
                 "transl": fit.transl.numpy(), "betas": np.broadcast_to(fit.betas.numpy(), (n, fit.betas.shape[0])),

@@ -17,13 +17,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
-import trimesh
 from tqdm import tqdm
 
-from model.predictions import VARIANTS, fitted_hand, read_segment, read_variant_table, split_sequences
+from model.predictions import (VARIANTS, fitted_hand, read_segment, read_variant_table, segment_object_mesh,
+                               split_sequences)
 from pipeline.data.feature_cache import CacheError
 from pipeline.evaluation.metrics import IV_PITCH, ObjectGeometry, evaluate_sequence
-from pipeline.geometry.sensors import MIRROR
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import HandModelData
 from pipeline.hand.render import render_meshes
@@ -31,18 +30,6 @@ from pipeline.hand.render import render_meshes
 METRIC_KEYS = ("mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct")
 _SKIN = np.array([0.90, 0.72, 0.60])
 _OBJECT_COLOUR = np.array([0.55, 0.65, 0.80])
-
-
-def segment_object_mesh(frames_dir: Path, name: str, mirrored: bool) -> trimesh.Trimesh:
-    """The object's mesh in its own frame as the segment sees it (mirrored: x -> -x and the
-    face winding flipped, so the normals still point out)."""
-    path = Path(frames_dir) / "objects" / f"{name}.ply"
-    if not path.is_file():
-        raise CacheError(f"{path}: object mesh not found (rerun the frames stage)")
-    mesh = trimesh.load(path, process=False, force="mesh")
-    if not mirrored:
-        return mesh
-    return trimesh.Trimesh(np.asarray(mesh.vertices) * MIRROR, np.asarray(mesh.faces)[:, ::-1], process=False)
 
 
 def ground_truth_hand(hand_data: HandModelData, template: np.ndarray, global_orient: np.ndarray,

@@ -162,17 +162,23 @@ def cmd_bench_metrics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _inference_settings(params_file: str | None):
+    """InferenceParams from ``params_file``, else ./params.yaml when present, else the defaults."""
+    from model.inference import inference_params
+    from pipeline.params import load_params
+
+    params_file = params_file or ("params.yaml" if Path("params.yaml").is_file() else None)
+    return inference_params(load_params(params_file) if params_file else {})
+
+
 def cmd_predict(args: argparse.Namespace) -> int:
     import torch
 
-    from model.inference import inference_params, read_trajectory_file
+    from model.inference import read_trajectory_file
     from model.predict_io import load_predictor, write_prediction
     from pipeline.evaluation.inputs import read_object_mesh
-    from pipeline.params import load_params
 
-    params_file = args.params or ("params.yaml" if Path("params.yaml").is_file() else None)
-    params = load_params(params_file) if params_file else {}
-    cfg = inference_params(params)
+    cfg = _inference_settings(args.params)
     torch.set_num_threads(args.threads)
     traj = read_trajectory_file(args.trajectory, args.side)
     mesh = read_object_mesh(args.object)
@@ -188,7 +194,7 @@ def cmd_bench_predict(args: argparse.Namespace) -> int:
     from model.bench_predict import run_predict_bench
 
     run_predict_bench(args.model, args.hand, args.frames_dir, threads=args.threads, repeats=args.repeats,
-                      frames=args.frames)
+                      frames=args.frames, params=_inference_settings(args.params))
     return 0
 
 
@@ -278,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--frames", type=int, default=30)
     bp.add_argument("--threads", type=int, default=1)
     bp.add_argument("--repeats", type=int, default=5)
+    bp.add_argument("--params", help="params.yaml with the sensor/predict/fit_mano settings "
+                                     "(default: ./params.yaml when present, else built-in defaults)")
     bp.set_defaults(func=cmd_bench_predict)
     return parser
 

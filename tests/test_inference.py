@@ -1,7 +1,10 @@
-"""Inference on one trajectory: resampling and mirroring, windowed displacement, and the
-whole method with networks of known output recovering a known hand at the input's rate."""
+"""Inference on one trajectory: resampling and mirroring, windowed displacement, the whole
+method with networks of known output recovering a known hand at the input's rate, and the
+fit's penetration term seeing the object where the input puts it."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -9,13 +12,14 @@ import torch
 import trimesh
 
 from model.disp_net import rotate_to_wrist_frame
-from model.inference import (GearsPredictor, Trajectory, TrajectoryInputError, canonical_scene, mean_pose_parameters,
-                             read_trajectory_file, run_disp_net, window_plan)
+from model.inference import (FitParams, GearsPredictor, InferenceParams, Trajectory, TrajectoryInputError,
+                             canonical_scene, mean_pose_parameters, read_trajectory_file, run_disp_net, window_plan)
 from pipeline.data.records import DataFormatError
 from pipeline.geometry.rotations import axis_angle_to_matrix, mirror_axis_angle
 from pipeline.hand.ik import analytic_ik
 from pipeline.hand.layer import HandModel
 from tests.oracle_models import oracle_init_net, zero_disp_net
+from tests.penetration_cases import cutting_box, max_depth_mm
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -72,6 +76,23 @@ def test_known_networks_recover_the_hand_at_the_input_rate(open_hand, side):
     np.testing.assert_allclose(rebuilt.vertices.numpy(), pred.vertices, atol=1e-5)
     # faces keep the outward winding: the mesh's signed volume is positive
     assert trimesh.Trimesh(pred.vertices[0], pred.faces, process=False).volume > 0
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_the_fit_keeps_the_hand_out_of_the_object_on_either_side(open_hand, side):
+    """The box (off its own origin, so a left hand's mirrored object differs from the
+    unmirrored one) cuts 4 mm into the known hand; the penetration term must find it
+    where the input puts it, in the input side's world."""
+    traj, _, gt_v, _, local = known_hand(open_hand, side, frames=21, fps=30.0)
+    mesh, rot, trans = cutting_box(gt_v, depth=0.004, seed=1, offset=(0.04, 0.03, -0.02))
+    traj = dataclasses.replace(traj, object_transl=trans, object_rot=rot)
+    hand = HandModel(open_hand)
+    depth = {}
+    for weight in (0.0, 30.0):
+        params = InferenceParams(fit=FitParams(penetration=weight))
+        pred = GearsPredictor(oracle_init_net(local), zero_disp_net(hand), hand, params).predict(traj, mesh, "box")
+        depth[weight] = max_depth_mm(mesh, rot, trans, pred.vertices)
+    assert depth[0.0] > 3.0 and depth[30.0] < 0.5 * depth[0.0], depth
 
 
 def test_canonical_scene_resamples_and_mirrors(open_hand):
