@@ -118,6 +118,7 @@ train_disp:
   profile: default         # default (CPU: d=64, 1 block) | paper (d=256, 4 heads, 2 blocks)
   use_attention: true      # false: per-token MLP layers instead of attention (Table 3)
   loss: distance           # distance: mean joint distance (m, the MPJPE) | mse: the paper's squared error (README)
+  surface_weight: 0.3      # + this times the error of the joints' distance to the sensed surface (README; 0: none)
   select_best: true        # keep the weights with the lowest val loss, the untrained start (zero
                            # displacement) included: the network must beat the initializer on unseen objects
   epochs: 6

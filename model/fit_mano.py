@@ -257,6 +257,9 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
         raise FitInputError("target joints contain NaN or infinite values")
     if optimizer not in ("lbfgs", "adam"):
         raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
+    if weights.penetration < 0 or penetration_steps < 0:
+        raise ValueError(f"the penetration weight and steps must be >= 0, got {weights.penetration} and "
+                         f"{penetration_steps}")
     dtype = hand.v_template.dtype
     target = target_joints.to(dtype=dtype, device=hand.v_template.device)
     frames = target.shape[0]

@@ -64,6 +64,7 @@ class DispTrainParams:
     profile: str = "default"
     use_attention: bool = True
     loss: str = "mse"            # mse (the paper's) | distance (mean joint distance): model.losses.DISP_LOSSES
+    surface_weight: float = 0.0  # weight of model.losses.surface_distance_loss added to it (0: none)
     select_best: bool = True
     epochs: int = 4
     batch_size: int = 16
@@ -191,8 +192,13 @@ def train_disp_net(frames_dir: str | Path, cube_dir: str | Path, sphere_dir: str
     model = build_disp_net(template_joints, params, use_sensor=sphere_radius(frames_dir, sphere_dir) > 0)
     if params.loss not in DISP_LOSSES:
         raise ValueError(f"train_disp.loss must be one of {', '.join(DISP_LOSSES)}, got {params.loss!r}")
+    if params.surface_weight < 0:
+        raise ValueError(f"train_disp.surface_weight must be >= 0, got {params.surface_weight}")
     tag = cache_fingerprint(frames_dir, sphere_dir) + f"|loss={params.loss}"
-    return train(model, sets[0], partial(disp_batch_loss, kind=params.loss), train_config(params), run_dir,
+    if params.surface_weight:
+        tag += f"|surface={params.surface_weight}"
+    return train(model, sets[0], partial(disp_batch_loss, kind=params.loss, surface_weight=params.surface_weight),
+                 train_config(params), run_dir,
                  val_dataset=sets[1] if len(sets[1]) else None, live_dir=live_dir, model_name="disp.pt",
                  progress=progress, data_tag=tag)
 

@@ -1,7 +1,8 @@
 """DVC stage `fit_mano`: MANO fitted to the predicted joints -> data/fits/.
 
 For every split of data/predictions: one shape and per-frame poses fitted to the ``full`` and
-``init_only`` joints (params ``fit_mano``), and the trivial ``baseline`` (the mean training
+``init_only`` joints (params ``fit_mano``; the hand kept out of the segment's object by the
+penetration term), and the trivial ``baseline`` (the mean training
 ``hand_pose`` of data/frames, zero shape, placed at the given wrist with the given global
 orientation). Writes ``data/fits/{split}.parquet`` (MANO params + fitted joints; vertices are
 rebuilt from the params, see :mod:`model.predictions`) and metrics/fit_mano.json.

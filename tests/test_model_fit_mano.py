@@ -125,8 +125,10 @@ def test_without_weight_or_contact_the_object_changes_nothing(open_hand):
         assert torch.equal(other.vertices, plain.vertices)
 
 
-def test_object_poses_of_the_wrong_length_are_refused(open_hand):
+def test_object_poses_of_the_wrong_length_and_negative_weights_are_refused(open_hand):
     hand = HandModel(open_hand)
     track = ObjectTrack.from_mesh(trimesh.creation.box((0.1, 0.1, 0.1)), np.tile(np.eye(3), (4, 1, 1)), np.zeros((4, 3)))
     with pytest.raises(FitInputError, match="object poses"):
         fit_mano(hand, torch.zeros(5, 21, 3), FitWeights(penetration=1.0), obj=track)
+    with pytest.raises(ValueError, match="penetration weight"):
+        fit_mano(hand, torch.zeros(4, 21, 3), FitWeights(penetration=-1.0), obj=track)

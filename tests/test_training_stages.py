@@ -133,17 +133,20 @@ def test_the_stages_write_models_logs_and_metrics(trained):
 
 def test_disp_checkpoint_of_another_loss_is_not_resumed(trained, tmp_path, open_hand):
     """The stage's checkpoint resumes under the same loss (nothing left to train) and is set
-    aside under another one."""
+    aside under another one, or under another surface-term weight."""
     template = template_joints(HandModel(open_hand))
     params = load_params(trained / "params.yaml")["train_disp"]
-    for loss, resumed in ((params["loss"], True), ("mse" if params["loss"] != "mse" else "distance", False)):
-        run = tmp_path / loss
+    other_loss = "mse" if params["loss"] != "mse" else "distance"
+    weight = params.get("surface_weight", 0.0)
+    for name, change, resumed in (("same", {}, True), ("loss", {"loss": other_loss}, False),
+                                  ("surface", {"surface_weight": weight + 0.5}, False)):
+        run = tmp_path / name
         shutil.copytree(trained / "models/checkpoints/train_disp", run)
-        cfg = dataclass_params(DispTrainParams, {**params, "loss": loss}, "train_disp")
+        cfg = dataclass_params(DispTrainParams, {**params, **change}, "train_disp")
         result = train_disp_net(trained / "data/frames", trained / "data/cube", trained / "data/sphere", template, cfg,
-                                run, live_dir=tmp_path / f"live_{loss}", progress=False)
+                                run, live_dir=tmp_path / f"live_{name}", progress=False)
         assert len(result.history) == TINY_DISP["epochs"]
-        assert (run / "checkpoint.stale.pt").exists() is not resumed
+        assert (run / "checkpoint.stale.pt").exists() is not resumed, name
 
 
 def test_init_joints_line_up_with_the_frames_and_only_train_gets_noise(trained):
