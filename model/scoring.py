@@ -87,13 +87,46 @@ def pooled_metrics(rows: pd.DataFrame) -> dict:
     return out
 
 
+def paired_difference(scores: pd.DataFrame, variant: str = "full", reference: str = "init_only",
+                      rounds: int = 2000, seed: int = 0) -> dict:
+    """Pooled metric of ``variant`` minus that of ``reference`` over the same segments, with
+    a 95 % interval from a paired bootstrap over segments (``rounds`` resamples of the
+    segments with replacement, both variants on the same draw; seeded). Returns {metric:
+    {"diff", "ci95": [lo, hi]}}; None where a metric is undefined."""
+    names = sorted(set(scores.loc[scores["variant"] == variant, "sequence"])
+                   & set(scores.loc[scores["variant"] == reference, "sequence"]))
+    if not names:
+        return {k: None for k in METRIC_KEYS}
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, len(names), (rounds, len(names)))
+    out = {}
+    for k in METRIC_KEYS:
+        per = {v: scores[scores["variant"] == v].set_index("sequence")[f"{k}_per_frame"] for v in (variant, reference)}
+        # per segment: the sum and count of the finite per-frame values, so that a resample pools frames
+        sums = np.array([[np.nansum(np.asarray(per[v][n], np.float64)) for n in names] for v in (variant, reference)])
+        counts = np.array([[np.isfinite(np.asarray(per[v][n], np.float64)).sum() for n in names]
+                           for v in (variant, reference)])
+        if (counts.sum(1) == 0).any():
+            out[k] = None
+            continue
+        diff = sums[0].sum() / counts[0].sum() - sums[1].sum() / counts[1].sum()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            boot = sums[0][draws].sum(1) / counts[0][draws].sum(1) - sums[1][draws].sum(1) / counts[1][draws].sum(1)
+        lo, hi = np.nanpercentile(boot, [2.5, 97.5])
+        out[k] = {"diff": _plain(diff), "ci95": [_plain(lo), _plain(hi)]}
+    return out
+
+
 def summary(scores: pd.DataFrame) -> dict:
     """The ``metrics/eval.json`` layout: per variant the pooled metrics, then ``per_object``
-    {object: {variant: metrics}}, ``frames`` and ``sequences`` (counted once)."""
+    {object: {variant: metrics}}, ``full_minus_init_only`` (:func:`paired_difference`),
+    ``frames`` and ``sequences`` (counted once)."""
     variants = [v for v in VARIANTS if v in set(scores["variant"])]
     out: dict = {v: pooled_metrics(scores[scores["variant"] == v]) for v in variants}
     out["per_object"] = {obj: {v: pooled_metrics(g[g["variant"] == v]) for v in variants}
                          for obj, g in sorted(scores.groupby("object"), key=lambda kv: kv[0])}
+    if {"full", "init_only"} <= set(variants):
+        out["full_minus_init_only"] = paired_difference(scores)
     first = scores[scores["variant"] == variants[0]]
     out["frames"] = int(first["frames"].sum())
     out["sequences"] = int(len(first))

@@ -115,6 +115,8 @@ def test_eval_json_layout_and_known_values(ran, open_hand):
     assert set(out["per_object"]) == {TEST_OBJECT}
     assert set(out["per_object"][TEST_OBJECT]) == {"full", "init_only", "baseline"}
     assert out["full"] == out["init_only"]              # zero displacement: the same joints, the same fit
+    for k in keys:                                      # ... so the paired difference is exactly 0
+        assert out["full_minus_init_only"][k] in (None, {"diff": 0.0, "ci95": [0.0, 0.0]}), out["full_minus_init_only"]
     # the baseline's MPJPE, recomputed from its joints and the ground truth
     fits = read_variant_table(root / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])
     hand_data = read_hand_model(yaml.safe_load((root / "params.yaml").read_text())["hand"]["model_path"])
