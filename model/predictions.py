@@ -4,7 +4,8 @@ Parquet files they write.
 ``predict_split`` runs the networks on every segment of a split with the cube input read
 from the cube cache (exactly what the initializer was trained on) and the sphere sensed on
 the fly at the initialized joints (:meth:`model.inference.GearsPredictor.network_joints`).
-``fit_split`` fits MANO to each variant's joints and adds the trivial baseline (the mean
+``fit_split`` fits MANO to each variant's joints (with the object, see
+:mod:`model.fit_mano`) and adds the trivial baseline (the mean
 training pose at the given wrist, :func:`model.inference.mean_pose_parameters`).
 
 Files (``gears.schema`` tagged, one row group per (variant, segment), rows in frame order;
@@ -20,7 +21,6 @@ all positions in the frames cache's canonical right-hand world, metres):
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -183,24 +183,23 @@ def mean_train_pose(frames_dir: str | Path) -> np.ndarray:
 
 def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | Path, split: str,
               mean_pose: np.ndarray, out_path: str | Path, fit_params: FitParams = FitParams()) -> pd.DataFrame:
-    """MANO fits (right ``hand``) of each network variant's joints, plus the baseline (placed,
+    """MANO fits (right ``hand``) of each network variant's joints, kept out of the segment's
+    object by the penetration term (``fit_params.penetration``), plus the baseline (placed,
     not fitted), for every segment of ``split`` written to ``out_path``; returns rows of the
     fitted variants (variant, sequence, frames, fit_error_mm)."""
     frames_dir = Path(frames_dir)
     preds = read_variant_table(predictions_path, "predictions").set_index(["variant", "sequence"])
     seqs = split_sequences(frames_dir, split)
     dtype = hand.v_template.dtype
-    distances: dict[tuple[str, bool], tuple] = {}
+    meshes: dict[tuple[str, bool], trimesh.Trimesh] = {}
     tables, stats = [], []
     for _, seq in tqdm(list(seqs.iterrows()), desc=f"fit_mano {split}", unit="segment"):
         seg = read_segment(frames_dir, seq)
         n = len(seg.traj)
         key = (str(seq["object"]), bool(seq["mirrored"]))
-        if key not in distances:
-            distances[key] = ObjectTrack.from_mesh(segment_object_mesh(frames_dir, *key), np.zeros((0, 3, 3)),
-                                                   np.zeros((0, 3)))
-        track = dataclasses.replace(distances[key], rotations=seg.scene.object_rot,
-                                    translations=seg.scene.object_transl)
+        if key not in meshes:
+            meshes[key] = segment_object_mesh(frames_dir, *key)
+        track = ObjectTrack.from_mesh(meshes[key], seg.scene.object_rot, seg.scene.object_transl)
         for variant in NETWORK_VARIANTS:
             if (variant, seg.name) not in preds.index:
                 raise CacheError(f"{predictions_path}: no {variant} prediction for {seg.name} (rerun predict)")
