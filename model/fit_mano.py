@@ -296,13 +296,17 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
     if obj is not None and weights.penetration > 0 and penetration_steps > 0:
         rot = torch.as_tensor(obj.rotations, dtype=dtype)
         trans = torch.as_tensor(obj.translations, dtype=dtype)
-        with torch.no_grad():
-            verts = _object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices, rot, trans)
-        grid = _penetration_grid(obj, verts)
-        for _ in range(penetration_steps if grid is not None else 0):
+        def local_vertices() -> torch.Tensor:
             with torch.no_grad():
-                verts = _object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices,
-                                      rot, trans)
+                return _object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices,
+                                     rot, trans)
+
+        verts = local_vertices()
+        grid = _penetration_grid(obj, verts)
+        for step in range(penetration_steps if grid is not None else 0):
+            if step:
+                verts = local_vertices()
+            with torch.no_grad():
                 ids = torch.nonzero((grid(verts) < REACH).any(0)).reshape(-1)
             if len(ids) == 0:
                 break
