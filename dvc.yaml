@@ -294,6 +294,7 @@ stages:
     - pipeline/geometry/distance_grid.py
     - pipeline/geometry/object_field.py
     - pipeline/hand
+    - pipeline/parallel.py
     params:
     - hand.model_path
     - fit_mano
@@ -313,6 +314,7 @@ stages:
     - model/predictions.py
     - pipeline/evaluation
     - pipeline/hand
+    - pipeline/parallel.py
     params:
     - hand.model_path
     - evaluate

@@ -30,7 +30,7 @@ objects:
 raw_mocap:
   seed: 0
   sequences_per_train_object: 8
-  sequences_per_heldout_object: 4
+  sequences_per_heldout_object: 8
   subjects: 10
   left_fraction: 0.33
   release_fraction: 0.5
@@ -156,10 +156,12 @@ fit_mano:
                             # paper's joints-only fit; README "MANO fitting")
   penetration_steps: 2      # L-BFGS outer steps with the penetration term, after the joint fit
   threads: 1
+  workers: 2                # processes (one object's segments each)
 
 evaluate:
   split: test               # unseen objects
   iv_pitch: 0.005           # m
   render_sequences: 3       # test segments (distinct objects) drawn under plots/predict/
   render_frames: 2
+  workers: 2                # processes (one object's segments each)
   threads: 1

@@ -56,7 +56,9 @@ class TrajectoryInputError(DataFormatError):
 class FitParams:
     """params.yaml ``fit_mano``: iterations (L-BFGS outer steps), the regularizer and
     penetration weights (see :mod:`model.fit_mano`), penetration_steps (L-BFGS steps with
-    the penetration term, after the joint fit) and threads (torch, set by the caller)."""
+    the penetration term, after the joint fit), threads (torch, set by the caller) and workers
+    (processes of the ``fit_mano`` stage, one object's segments each; ``gears predict`` fits
+    in-process)."""
 
     iterations: int = 5
     betas: float = FitWeights.betas
@@ -66,6 +68,7 @@ class FitParams:
     penetration: float = FitWeights.penetration
     penetration_steps: int = 2
     threads: int = 1
+    workers: int = 1
 
     @property
     def weights(self) -> FitWeights:

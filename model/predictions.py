@@ -40,6 +40,7 @@ from pipeline.data.feature_cache import (CacheError, check_schema, column_array,
                                          read_row_group, read_sequences, write_row_groups)
 from pipeline.geometry.sensors import MIRROR, ObjectPoints, points_in_frame
 from pipeline.hand.layer import HandModel
+from pipeline.parallel import map_jobs
 
 log = logging.getLogger(__name__)
 NETWORK_VARIANTS = ("full", "init_only")
@@ -181,43 +182,77 @@ def mean_train_pose(frames_dir: str | Path) -> np.ndarray:
     return total / count
 
 
+def object_groups(seqs: pd.DataFrame) -> list[list[int]]:
+    """Row positions of ``seqs`` grouped by (object, mirrored), groups in first-seen order:
+    the jobs of the per-segment stages (one object mesh per job)."""
+    keys = list(zip(seqs["object"].astype(str), seqs["mirrored"].astype(bool)))
+    groups: dict[tuple[str, bool], list[int]] = {}
+    for i, key in enumerate(keys):
+        groups.setdefault(key, []).append(i)
+    return list(groups.values())
+
+
+@dataclass(frozen=True)
+class _FitJob:
+    """What a worker needs to fit a group of segments (picklable for spawned processes)."""
+
+    hand: HandModel
+    frames_dir: Path
+    predictions_path: Path
+    seqs: pd.DataFrame
+    mean_pose: np.ndarray
+    fit_params: FitParams
+
+    def __call__(self, rows: list[int]) -> list[tuple[int, list[pa.Table], list[dict]]]:
+        torch.set_num_threads(self.fit_params.threads)
+        preds = read_variant_table(self.predictions_path, "predictions").set_index(["variant", "sequence"])
+        dtype = self.hand.v_template.dtype
+        first = self.seqs.iloc[rows[0]]
+        mesh = segment_object_mesh(self.frames_dir, str(first["object"]), bool(first["mirrored"]))
+        out = []
+        for i in rows:
+            seq = self.seqs.iloc[i]
+            seg = read_segment(self.frames_dir, seq)
+            n = len(seg.traj)
+            track = ObjectTrack.from_mesh(mesh, seg.scene.object_rot, seg.scene.object_transl)
+            tables, stats = [], []
+            for variant in NETWORK_VARIANTS:
+                if (variant, seg.name) not in preds.index:
+                    raise CacheError(f"{self.predictions_path}: no {variant} prediction for {seg.name} (rerun predict)")
+                target = preds.loc[(variant, seg.name), "joints"].reshape(n, 21, 3)
+                fit = fit_hand(self.hand, target, self.fit_params, track)
+                tables.append(_rows(variant, seg.name, {
+                    "global_orient": fit.global_orient.numpy(), "hand_pose": fit.hand_pose.numpy(),
+                    "transl": fit.transl.numpy(), "betas": np.broadcast_to(fit.betas.numpy(), (n, fit.betas.shape[0])),
+                    "joints": fit.joints.numpy()}))
+                stats.append({"variant": variant, "sequence": seg.name, "frames": n, "fit_error_mm": fit.joint_error_mm})
+            orient, pose, betas, transl = mean_pose_parameters(self.hand, self.mean_pose, seg.scene.wrist_pos,
+                                                               seg.global_orient)
+            with torch.no_grad():
+                joints = self.hand(*(torch.as_tensor(x, dtype=dtype) for x in (orient, pose, np.tile(betas, (n, 1)),
+                                                                                transl))).joints.numpy()
+            tables.append(_rows("baseline", seg.name, {"global_orient": orient, "hand_pose": pose, "transl": transl,
+                                                       "betas": np.broadcast_to(betas, (n, len(betas))), "joints": joints}))
+            out.append((i, tables, stats))
+        return out
+
+
 def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | Path, split: str,
-              mean_pose: np.ndarray, out_path: str | Path, fit_params: FitParams = FitParams()) -> pd.DataFrame:
+              mean_pose: np.ndarray, out_path: str | Path, fit_params: FitParams = FitParams(),
+              workers: int = 1) -> pd.DataFrame:
     """MANO fits (right ``hand``) of each network variant's joints, kept out of the segment's
     object by the penetration term (``fit_params.penetration``), plus the baseline (placed,
     not fitted), for every segment of ``split`` written to ``out_path``; returns rows of the
-    fitted variants (variant, sequence, frames, fit_error_mm)."""
+    fitted variants (variant, sequence, frames, fit_error_mm). ``workers`` > 1 fits the
+    objects' segment groups in that many processes (same file as with one)."""
     frames_dir = Path(frames_dir)
-    preds = read_variant_table(predictions_path, "predictions").set_index(["variant", "sequence"])
     seqs = split_sequences(frames_dir, split)
-    dtype = hand.v_template.dtype
-    meshes: dict[tuple[str, bool], trimesh.Trimesh] = {}
-    tables, stats = [], []
-    for _, seq in tqdm(list(seqs.iterrows()), desc=f"fit_mano {split}", unit="segment"):
-        seg = read_segment(frames_dir, seq)
-        n = len(seg.traj)
-        key = (str(seq["object"]), bool(seq["mirrored"]))
-        if key not in meshes:
-            meshes[key] = segment_object_mesh(frames_dir, *key)
-        track = ObjectTrack.from_mesh(meshes[key], seg.scene.object_rot, seg.scene.object_transl)
-        for variant in NETWORK_VARIANTS:
-            if (variant, seg.name) not in preds.index:
-                raise CacheError(f"{predictions_path}: no {variant} prediction for {seg.name} (rerun predict)")
-            target = preds.loc[(variant, seg.name), "joints"].reshape(n, 21, 3)
-            fit = fit_hand(hand, target, fit_params, track)
-            tables.append(_rows(variant, seg.name, {
-                "global_orient": fit.global_orient.numpy(), "hand_pose": fit.hand_pose.numpy(),
-                "transl": fit.transl.numpy(), "betas": np.broadcast_to(fit.betas.numpy(), (n, fit.betas.shape[0])),
-                "joints": fit.joints.numpy()}))
-            stats.append({"variant": variant, "sequence": seg.name, "frames": n, "fit_error_mm": fit.joint_error_mm})
-        orient, pose, betas, transl = mean_pose_parameters(hand, mean_pose, seg.scene.wrist_pos, seg.global_orient)
-        with torch.no_grad():
-            joints = hand(*(torch.as_tensor(x, dtype=dtype) for x in (orient, pose, np.tile(betas, (n, 1)),
-                                                                       transl))).joints.numpy()
-        tables.append(_rows("baseline", seg.name, {"global_orient": orient, "hand_pose": pose, "transl": transl,
-                                                   "betas": np.broadcast_to(betas, (n, len(betas))), "joints": joints}))
-    write_row_groups(Path(out_path), tables, "fits")
-    return pd.DataFrame(stats)
+    job = _FitJob(hand, frames_dir, Path(predictions_path), seqs, np.asarray(mean_pose), fit_params)
+    groups = object_groups(seqs)
+    done = sorted(map_jobs(job, groups, workers, f"fit_mano {split}", "segment", map(len, groups)),
+                  key=lambda r: r[0])
+    write_row_groups(Path(out_path), [t for _, tables, _ in done for t in tables], "fits")
+    return pd.DataFrame([s for _, _, stats in done for s in stats])
 
 
 def fitted_hand(hand: HandModel, row: pd.Series) -> tuple[np.ndarray, np.ndarray]:

@@ -12,20 +12,21 @@ are frame means; C-IoU the mean over the frames where either contact map has a c
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import torch
-from tqdm import tqdm
 
-from model.predictions import (VARIANTS, fitted_hand, read_segment, read_variant_table, segment_object_mesh,
-                               split_sequences)
+from model.predictions import (VARIANTS, fitted_hand, object_groups, read_segment, read_variant_table,
+                               segment_object_mesh, split_sequences)
 from pipeline.data.feature_cache import CacheError
 from pipeline.evaluation.metrics import IV_PITCH, ObjectGeometry, evaluate_sequence
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import HandModelData
 from pipeline.hand.render import render_meshes
+from pipeline.parallel import map_jobs
 
 METRIC_KEYS = ("mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct")
 _SKIN = np.array([0.90, 0.72, 0.60])
@@ -44,32 +45,58 @@ def ground_truth_hand(hand_data: HandModelData, template: np.ndarray, global_ori
     return out.vertices.numpy(), out.joints.numpy()
 
 
+@dataclass(frozen=True)
+class _ScoreJob:
+    """What a worker needs to score a group of segments of one object (picklable)."""
+
+    hand_data: HandModelData
+    frames_dir: Path
+    fits_path: Path
+    seqs: pd.DataFrame
+    iv_pitch: float
+    variants: tuple[str, ...]
+    threads: int
+
+    def __call__(self, rows: list[int]) -> list[tuple[int, list[dict]]]:
+        torch.set_num_threads(self.threads)
+        fits = read_variant_table(self.fits_path, "fits").set_index(["variant", "sequence"])
+        hand = HandModel(self.hand_data, dtype=torch.float64)
+        first = self.seqs.iloc[rows[0]]
+        key = (str(first["object"]), bool(first["mirrored"]))
+        obj = ObjectGeometry.from_mesh(segment_object_mesh(self.frames_dir, *key))
+        out = []
+        for i in rows:
+            seq = self.seqs.iloc[i]
+            seg = read_segment(self.frames_dir, seq)
+            gt_v, gt_j = ground_truth_hand(self.hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose,
+                                           seg.transl)
+            scored = []
+            for variant in self.variants:
+                if (variant, seg.name) not in fits.index:
+                    raise CacheError(f"{self.fits_path}: no {variant} fit for {seg.name} (rerun fit_mano)")
+                pred_v, pred_j = fitted_hand(hand, fits.loc[(variant, seg.name)])
+                res = evaluate_sequence(pred_v, gt_v, pred_j, gt_j, self.hand_data.faces, obj, seg.scene.object_rot,
+                                        seg.scene.object_transl, iv_pitch=self.iv_pitch)
+                scored.append({"variant": variant, "sequence": seg.name, "object": key[0], "frames": res["frames"],
+                               **{k: res[k] for k in METRIC_KEYS},
+                               **{f"{k}_per_frame": res[f"{k}_per_frame"] for k in METRIC_KEYS}})
+            out.append((i, scored))
+        return out
+
+
 def score_split(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path, split: str = "test",
-                iv_pitch: float = IV_PITCH, variants: tuple[str, ...] = VARIANTS) -> pd.DataFrame:
+                iv_pitch: float = IV_PITCH, variants: tuple[str, ...] = VARIANTS, workers: int = 1,
+                threads: int = 1) -> pd.DataFrame:
     """Per (variant, segment): object, frames and the per-frame metric arrays
-    (``<metric>_per_frame``) of :func:`evaluate_sequence`, plus the segment means."""
+    (``<metric>_per_frame``) of :func:`evaluate_sequence`, plus the segment means; rows in
+    segment order. ``workers`` > 1 scores the objects' segment groups in that many
+    processes (``threads`` torch threads each); the rows are the same."""
     frames_dir = Path(frames_dir)
-    fits = read_variant_table(fits_path, "fits").set_index(["variant", "sequence"])
-    hand = HandModel(hand_data, dtype=torch.float64)
-    faces = hand_data.faces
-    objects: dict[tuple[str, bool], ObjectGeometry] = {}
-    rows = []
-    for _, seq in tqdm(list(split_sequences(frames_dir, split).iterrows()), desc=f"evaluate {split}", unit="segment"):
-        seg = read_segment(frames_dir, seq)
-        key = (str(seq["object"]), bool(seq["mirrored"]))
-        if key not in objects:
-            objects[key] = ObjectGeometry.from_mesh(segment_object_mesh(frames_dir, *key))
-        gt_v, gt_j = ground_truth_hand(hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose, seg.transl)
-        for variant in variants:
-            if (variant, seg.name) not in fits.index:
-                raise CacheError(f"{fits_path}: no {variant} fit for {seg.name} (rerun fit_mano)")
-            pred_v, pred_j = fitted_hand(hand, fits.loc[(variant, seg.name)])
-            res = evaluate_sequence(pred_v, gt_v, pred_j, gt_j, faces, objects[key], seg.scene.object_rot,
-                                    seg.scene.object_transl, iv_pitch=iv_pitch)
-            rows.append({"variant": variant, "sequence": seg.name, "object": key[0], "frames": res["frames"],
-                         **{k: res[k] for k in METRIC_KEYS},
-                         **{f"{k}_per_frame": res[f"{k}_per_frame"] for k in METRIC_KEYS}})
-    return pd.DataFrame(rows)
+    seqs = split_sequences(frames_dir, split)
+    groups = object_groups(seqs)
+    job = _ScoreJob(hand_data, frames_dir, Path(fits_path), seqs, iv_pitch, tuple(variants), threads)
+    done = sorted(map_jobs(job, groups, workers, f"evaluate {split}", "segment", map(len, groups)), key=lambda r: r[0])
+    return pd.DataFrame([row for _, rows in done for row in rows])
 
 
 def _plain(x: float) -> float | None:

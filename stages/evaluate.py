@@ -32,12 +32,14 @@ log = logging.getLogger("stages.evaluate")
 @dataclass(frozen=True)
 class EvaluateParams:
     """params.yaml ``evaluate``: split scored, iv_pitch (m), render_sequences (segments of
-    distinct objects drawn), render_frames (frames drawn per segment), threads (torch)."""
+    distinct objects drawn), render_frames (frames drawn per segment), workers (processes,
+    one object's segments each), threads (torch, per process)."""
 
     split: str = "test"
     iv_pitch: float = 0.005
     render_sequences: int = 3
     render_frames: int = 2
+    workers: int = 1
     threads: int = 1
 
 
@@ -49,7 +51,8 @@ def main() -> int:
     hand_data = read_hand_model(section(params, "hand")["model_path"])
     fits = FITS_DIR / f"{cfg.split}.parquet"
     start = time.perf_counter()
-    scores = score_split(hand_data, FRAMES_DIR, fits, cfg.split, cfg.iv_pitch)
+    scores = score_split(hand_data, FRAMES_DIR, fits, cfg.split, cfg.iv_pitch, workers=cfg.workers,
+                         threads=cfg.threads)
     out = summary(scores)
     out.update(split=cfg.split, iv_pitch_m=cfg.iv_pitch, seconds=round(time.perf_counter() - start, 1))
     atomic_write_text(METRICS, json.dumps(out, indent=2) + "\n")

@@ -49,7 +49,7 @@ def main() -> int:
         for split in splits:
             t0 = time.perf_counter()
             stats = fit_split(hand, FRAMES_DIR, PRED_DIR / f"{split}.parquet", split, mean_pose,
-                              tmp / f"{split}.parquet", fit)
+                              tmp / f"{split}.parquet", fit, workers=fit.workers)
             summary[split] = {v: round(float((g["fit_error_mm"] * g["frames"]).sum() / g["frames"].sum()), 3)
                               for v, g in stats.groupby("variant")}
             summary[split]["seconds"] = round(time.perf_counter() - t0, 1)

@@ -12,12 +12,13 @@ import torch
 import yaml
 
 from model.model_io import save_model
-from model.predictions import read_variant_table, read_segment, split_sequences
-from model.scoring import ground_truth_hand
+from model.inference import FitParams
+from model.predictions import fit_split, mean_train_pose, read_variant_table, read_segment, split_sequences
+from model.scoring import ground_truth_hand, score_split, summary
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
 from pipeline.data.sensor_cache import CubeParams, build_cube
-from pipeline.hand.layer import HandModel
+from pipeline.hand.layer import HandModel, load_hand_model
 from pipeline.hand.model_file import read_hand_model
 from tests.oracle_models import oracle_init_net, zero_disp_net
 
@@ -40,8 +41,8 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
     params = {"hand": {"model_path": str(open_hand_path)},
               "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
               "predict": {"splits": ["test"], "cube_points": 64},
-              "fit_mano": {"iterations": 2},
-              "evaluate": {"split": "test", "render_sequences": 1, "render_frames": 1}}
+              "fit_mano": {"iterations": 2, "workers": 2},
+              "evaluate": {"split": "test", "render_sequences": 1, "render_frames": 1, "workers": 2}}
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     return root, local
 
@@ -128,3 +129,25 @@ def test_eval_json_layout_and_known_values(ran, open_hand):
     assert out["baseline"]["mpjpe_mm"] == pytest.approx(np.concatenate(errs).mean() * 1e3, abs=1e-3)
     assert out["frames"] == sum(len(e) for e in errs)
     assert len(list((root / "plots" / "predict").glob("*.png"))) == 1
+
+
+def test_worker_processes_give_the_serial_fits_and_scores(ran, open_hand_path, tmp_path):
+    """The stages ran with 2 worker processes; one process gives the same numbers."""
+    root, _ = ran
+    frames, fits_path = root / "data" / "frames", root / "data" / "fits" / "test.parquet"
+    threads = torch.get_num_threads()
+    try:
+        fit_split(load_hand_model(open_hand_path), frames, root / "data" / "predictions" / "test.parquet", "test",
+                  mean_train_pose(frames), tmp_path / "serial.parquet", FitParams(iterations=2), workers=1)
+        scores = score_split(read_hand_model(open_hand_path), frames, fits_path, "test", workers=1)
+    finally:
+        torch.set_num_threads(threads)
+    serial, parallel = (read_variant_table(p, "fits") for p in (tmp_path / "serial.parquet", fits_path))
+    assert list(serial["sequence"]) == list(parallel["sequence"]) and list(serial["variant"]) == list(parallel["variant"])
+    for col in ("global_orient", "hand_pose", "transl", "betas", "joints"):
+        for a, b in zip(serial[col], parallel[col]):
+            np.testing.assert_array_equal(a, b)
+    out = json.loads((root / "metrics" / "eval.json").read_text())
+    assert list(scores["sequence"]) == [n for n in split_sequences(frames, "test")["sequence"] for _ in range(3)]
+    assert {v: summary(scores)[v] for v in ("full", "init_only", "baseline")} == \
+        {v: out[v] for v in ("full", "init_only", "baseline")}

@@ -82,6 +82,19 @@ def test_same_params_same_bytes_for_any_worker_count(dataset, tmp_path, open_han
         assert a == b, rel
 
 
+def test_a_sequence_does_not_change_when_others_are_added(dataset, tmp_path, open_hand_path):
+    """Each object's takes are seeded by its name: dropping an object and adding a take
+    leaves the earlier takes of the other object byte for byte as they were."""
+    root, rows, params, lib = dataset
+    more = MocapParams(**{**params.__dict__, "sequences_per_train_object": 3, "objects": ["box_flat"]})
+    again = synthesize_mocap(lib, open_hand_path, tmp_path / "raw", more)
+    before = sorted(p for p in rows["path"] if "box_flat" in p)
+    after = sorted(again["path"])
+    assert len(before) == 2 and len(after) == 3 and set(before) < set(after)
+    for rel in before:
+        assert (root / "raw" / rel).read_bytes() == (tmp_path / "raw" / rel).read_bytes(), rel
+
+
 def test_gears_data_show_and_synth(dataset, tmp_path, open_hand_path):
     from matplotlib.image import imread
 

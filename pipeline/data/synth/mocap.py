@@ -1,7 +1,9 @@
 """The synthetic GRAB-format dataset: subjects, a sequence plan, parallel synthesis, files.
 
-Seeded per sequence (``SeedSequence(seed, spawn_key=(i,))``), so the output is the same for
-any worker count; files are written atomically with fixed zip timestamps, so the same
+Seeded per sequence by its object's name and its take (``SeedSequence(seed, spawn_key=(crc32(name),
+take))``), so the output is the same for any worker count, and a sequence does not change when
+other objects or more takes of any object are added (raising ``sequences_per_heldout_object``
+leaves the training data as it was); files are written atomically with fixed zip timestamps, so the same
 params give the same bytes.
 """
 
@@ -10,6 +12,7 @@ from __future__ import annotations
 import functools
 import logging
 import time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,7 +39,7 @@ log = logging.getLogger(__name__)
 class MocapParams:
     seed: int = 0
     sequences_per_train_object: int = 8
-    sequences_per_heldout_object: int = 4
+    sequences_per_heldout_object: int = 8
     subjects: int = 10
     left_fraction: float = 0.33
     release_fraction: float = 0.5
@@ -67,7 +70,7 @@ def make_subjects(n: int, seed: int) -> list[Subject]:
 
 @dataclass(frozen=True)
 class SequenceSpec:
-    index: int
+    seed_key: tuple[int, int]   # (crc32 of the object name, take): the sequence's random stream
     object_name: str
     subject: int
     intent: str
@@ -80,16 +83,19 @@ class SequenceSpec:
 
 
 def plan_sequences(objects: list[str], params: MocapParams) -> list[SequenceSpec]:
-    """Which sequences to make: per object, ``sequences_per_*`` takes over subjects/intents."""
-    rng = np.random.default_rng(np.random.SeedSequence(params.seed, spawn_key=(20_000,)))
-    specs, i = [], 0
+    """Which sequences to make: per object, ``sequences_per_*`` takes over subjects/intents.
+    Each object's plan is drawn from its own stream (seeded by its name), so take k of an
+    object is the same whatever the other objects and counts are."""
+    specs = []
     for name in objects:
+        name_key = zlib.crc32(name.encode())
+        rng = np.random.default_rng(np.random.SeedSequence(params.seed, spawn_key=(20_000, name_key)))
         count = params.sequences_per_train_object if object_split(name) == "train" else params.sequences_per_heldout_object
         for k in range(count):
-            specs.append(SequenceSpec(i, name, int(rng.integers(params.subjects)), INTENTS[int(rng.integers(len(INTENTS)))],
-                                      k + 1, "left" if rng.random() < params.left_fraction else "right",
+            specs.append(SequenceSpec((name_key, k + 1), name, int(rng.integers(params.subjects)),
+                                      INTENTS[int(rng.integers(len(INTENTS)))], k + 1,
+                                      "left" if rng.random() < params.left_fraction else "right",
                                       bool(rng.random() < params.release_fraction)))
-            i += 1
     return specs
 
 
@@ -124,7 +130,7 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
         start = time.perf_counter()
         seq = None
         for retry in range(1 if hard else ctx.params.retries + 1):  # a failed sequence retries with other seeds
-            key = (spec.index,) if retry == 0 else (spec.index, retry)
+            key = spec.seed_key if retry == 0 else (*spec.seed_key, retry)
             rng = np.random.default_rng(np.random.SeedSequence(ctx.params.seed, spawn_key=key))
             seq = generate_sequence(synth, right, left, mesh, fld, mirrored, (points, normals), spec.side,
                                     spec.release, rng, SequenceSettings(tries=1) if hard else SequenceSettings())
