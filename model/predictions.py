@@ -22,6 +22,7 @@ all positions in the frames cache's canonical right-hand world, metres):
 from __future__ import annotations
 
 import logging
+import multiprocessing as mp
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -204,7 +205,8 @@ class _FitJob:
     fit_params: FitParams
 
     def __call__(self, rows: list[int]) -> list[tuple[int, list[pa.Table], list[dict]]]:
-        torch.set_num_threads(self.fit_params.threads)
+        if mp.parent_process() is not None:   # a worker: the caller's torch threads are its own business
+            torch.set_num_threads(self.fit_params.threads)
         preds = read_variant_table(self.predictions_path, "predictions").set_index(["variant", "sequence"])
         dtype = self.hand.v_template.dtype
         first = self.seqs.iloc[rows[0]]

@@ -12,6 +12,7 @@ are frame means; C-IoU the mean over the frames where either contact map has a c
 
 from __future__ import annotations
 
+import multiprocessing as mp
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,7 +59,8 @@ class _ScoreJob:
     threads: int
 
     def __call__(self, rows: list[int]) -> list[tuple[int, list[dict]]]:
-        torch.set_num_threads(self.threads)
+        if mp.parent_process() is not None:   # a worker: the caller's torch threads are its own business
+            torch.set_num_threads(self.threads)
         fits = read_variant_table(self.fits_path, "fits").set_index(["variant", "sequence"])
         hand = HandModel(self.hand_data, dtype=torch.float64)
         first = self.seqs.iloc[rows[0]]

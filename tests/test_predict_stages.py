@@ -136,6 +136,7 @@ def test_worker_processes_give_the_serial_fits_and_scores(ran, open_hand_path, t
     root, _ = ran
     frames, fits_path = root / "data" / "frames", root / "data" / "fits" / "test.parquet"
     threads = torch.get_num_threads()
+    torch.set_num_threads(1)                 # as the stage's workers (fit_mano.threads)
     try:
         fit_split(load_hand_model(open_hand_path), frames, root / "data" / "predictions" / "test.parquet", "test",
                   mean_train_pose(frames), tmp_path / "serial.parquet", FitParams(iterations=2), workers=1)
