@@ -30,7 +30,6 @@ from pipeline.params import dataclass_params, load_params
 
 TINY_TRAIN = dict(profile="default", epochs=2, batch_size=4, lr=0.002, t0=2, cube_points=64, stride=30, threads=1)
 TINY_DISP = dict(epochs=2, batch_size=4, lr=0.002, t0=2, threads=1)
-VAL_SEGMENT = 0      # this segment (of box_flat) is relabelled val: the noise is calibrated on it
 
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
@@ -42,8 +41,12 @@ def tiny_caches(tmp_path_factory, tiny_mocap, open_hand_path):
     out = tmp_path_factory.mktemp("train_caches")
     build_frames({str(tiny_mocap): "mocap"}, open_hand_path, out / "frames", FrameParams(), workers=1)
     seqs = read_sequences(out / "frames")
-    val = seqs.index[seqs["object"] == "box_flat"][VAL_SEGMENT]
-    seqs.loc[val, "split"] = "val"
+    # the first segment of the object with the most is relabelled val (the noise is calibrated on
+    # it); both objects keep train segments, so k-fold has two folds to deal
+    counts = seqs["object"].value_counts()
+    most = sorted(counts.index[counts == counts.max()])[0]
+    seqs.loc[seqs.index[seqs["object"] == most][0], "split"] = "val"
+    assert seqs.loc[seqs["split"] == "train", "object"].nunique() == 2, seqs[["object", "split"]]
     seqs.to_parquet(out / "frames" / "sequences.parquet", index=False)
     build_cube(out / "frames", out / "cube", CubeParams(center=(-0.08, -0.01, 0.02), n_points=200, sample_points=2048,
                                                         workers=1))
