@@ -101,7 +101,7 @@ train_init:
   use_synthetic: true      # false: leave out the synthesized ObMan sequences (Table 3)
   window: 10               # the initializer is per frame: short windows = more varied batches (paper: 30)
   stride: 10               # non-overlapping: each frame once an epoch (paper: 15)
-  threads: 1               # torch threads (on a shared 2-core box 1 is faster than 2; model/bench.py)
+  threads: 2               # torch threads: both cores (1.3x faster than 1 when nothing else runs; README)
   workers: 0               # DataLoader processes
   cache_segments: 1024     # decoded segments kept in memory (~60 KB each here; all of the default
                            # data's 565: reading them again each epoch took 13 of 33 s)
@@ -111,7 +111,7 @@ init_joints:
   folds: 2                 # kfold: models trained on the other folds' objects predict each fold
   seed: 0
   chunk_frames: 512
-  threads: 1
+  threads: 2
 
 train_disp:
   enabled: true            # false: no displacement network (Table 3: w/o displacement)
@@ -121,16 +121,16 @@ train_disp:
   surface_weight: 0.3      # + this times the error of the joints' distance to the sensed surface (README; 0: none)
   select_best: true        # keep the weights with the lowest val loss, the untrained start (zero
                            # displacement) included: the network must beat the initializer on unseen objects
-  epochs: 6
+  epochs: 8
   batch_size: 16
   lr: 0.001
-  t0: 6
+  t0: 8
   eta_min: 0.00005
   seed: 0
   use_synthetic: true
   window: 30
   stride: 15
-  threads: 1
+  threads: 2
   workers: 0
   cache_segments: 1024     # decoded segments kept in memory (~650 KB each at k = 64: 370 MB for all 565)
 
