@@ -22,9 +22,9 @@ all positions in the frames cache's canonical right-hand world, metres):
 from __future__ import annotations
 
 import logging
-import multiprocessing as mp
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -193,6 +193,17 @@ def object_groups(seqs: pd.DataFrame) -> list[list[int]]:
     return list(groups.values())
 
 
+def map_segment_groups(job: Callable[[list[int]], list[tuple]], seqs: pd.DataFrame, workers: int, desc: str,
+                       threads: int | None = None) -> list[tuple]:
+    """``job`` over the :func:`object_groups` of ``seqs`` (in ``workers`` processes with
+    ``threads`` torch threads each, see :func:`pipeline.parallel.map_jobs`) -> its
+    per-segment results, tuples whose first item is the segment's row position, in segment
+    order (the same whatever the number of workers)."""
+    groups = object_groups(seqs)
+    done = map_jobs(job, groups, workers, desc, "segment", map(len, groups), torch_threads=threads)
+    return sorted(done, key=lambda r: r[0])
+
+
 @dataclass(frozen=True)
 class _FitJob:
     """What a worker needs to fit a group of segments (picklable for spawned processes)."""
@@ -205,8 +216,6 @@ class _FitJob:
     fit_params: FitParams
 
     def __call__(self, rows: list[int]) -> list[tuple[int, list[pa.Table], list[dict]]]:
-        if mp.parent_process() is not None:   # a worker: the caller's torch threads are its own business
-            torch.set_num_threads(self.fit_params.threads)
         preds = read_variant_table(self.predictions_path, "predictions").set_index(["variant", "sequence"])
         dtype = self.hand.v_template.dtype
         first = self.seqs.iloc[rows[0]]
@@ -250,9 +259,7 @@ def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | P
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
     job = _FitJob(hand, frames_dir, Path(predictions_path), seqs, np.asarray(mean_pose), fit_params)
-    groups = object_groups(seqs)
-    done = sorted(map_jobs(job, groups, workers, f"fit_mano {split}", "segment", map(len, groups)),
-                  key=lambda r: r[0])
+    done = map_segment_groups(job, seqs, workers, f"fit_mano {split}", fit_params.threads)
     write_row_groups(Path(out_path), [t for _, tables, _ in done for t in tables], "fits")
     return pd.DataFrame([s for _, _, stats in done for s in stats])
 

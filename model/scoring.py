@@ -12,7 +12,6 @@ are frame means; C-IoU the mean over the frames where either contact map has a c
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,14 +19,13 @@ import numpy as np
 import pandas as pd
 import torch
 
-from model.predictions import (VARIANTS, fitted_hand, object_groups, read_segment, read_variant_table,
+from model.predictions import (VARIANTS, fitted_hand, map_segment_groups, read_segment, read_variant_table,
                                segment_object_mesh, split_sequences)
 from pipeline.data.feature_cache import CacheError
 from pipeline.evaluation.metrics import IV_PITCH, ObjectGeometry, evaluate_sequence
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import HandModelData
 from pipeline.hand.render import render_meshes
-from pipeline.parallel import map_jobs
 
 METRIC_KEYS = ("mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct")
 _SKIN = np.array([0.90, 0.72, 0.60])
@@ -56,11 +54,8 @@ class _ScoreJob:
     seqs: pd.DataFrame
     iv_pitch: float
     variants: tuple[str, ...]
-    threads: int
 
     def __call__(self, rows: list[int]) -> list[tuple[int, list[dict]]]:
-        if mp.parent_process() is not None:   # a worker: the caller's torch threads are its own business
-            torch.set_num_threads(self.threads)
         fits = read_variant_table(self.fits_path, "fits").set_index(["variant", "sequence"])
         hand = HandModel(self.hand_data, dtype=torch.float64)
         first = self.seqs.iloc[rows[0]]
@@ -95,9 +90,8 @@ def score_split(hand_data: HandModelData, frames_dir: str | Path, fits_path: str
     processes (``threads`` torch threads each); the rows are the same."""
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
-    groups = object_groups(seqs)
-    job = _ScoreJob(hand_data, frames_dir, Path(fits_path), seqs, iv_pitch, tuple(variants), threads)
-    done = sorted(map_jobs(job, groups, workers, f"evaluate {split}", "segment", map(len, groups)), key=lambda r: r[0])
+    job = _ScoreJob(hand_data, frames_dir, Path(fits_path), seqs, iv_pitch, tuple(variants))
+    done = map_segment_groups(job, seqs, workers, f"evaluate {split}", threads)
     return pd.DataFrame([row for _, rows in done for row in rows])
 
 
