@@ -85,7 +85,7 @@ obman_seqs:
   shapenet_root: null       # real ObMan: the ShapeNetCore.v2 folder
   split: train
 
-# Training. The defaults are a CPU profile: the four stages below take about 10 min on this
+# Training. The defaults are a CPU profile: the three training stages below take about 15 min on this
 # 2-core machine. Paper scale (a GPU; the published code): profile: paper, epochs: 500,
 # batch_size: 16, lr: 5e-4, t0: 50, eta_min: 5e-5, cube_points: 2000, sensor.sphere.k: 300,
 # train_init.stride: 15, threads: 0 (torch's default).
