@@ -7,6 +7,7 @@ containers only, never arbitrary objects).
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import torch
@@ -14,7 +15,7 @@ from torch import nn
 
 from model.disp_net import JointDisplacementNet
 from model.init_net import JointInitNet
-from pipeline.atomic import atomic_path
+from pipeline.atomic import atomic_write_bytes
 
 
 class ModelFileError(ValueError):
@@ -41,11 +42,20 @@ def model_record(model: nn.Module) -> dict:
     return {"kind": type(model).__name__, "config": model.config, "state_dict": model.state_dict()}
 
 
+def torch_bytes(obj) -> bytes:
+    """``torch.save(obj)`` as bytes. Saved to a file, torch names the archive's records after
+    the file, so an atomic write's random temporary name would make the same weights give
+    different bytes (and DVC hashes) on every run; saved to a buffer they are always the same."""
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    return buffer.getvalue()
+
+
 def save_model(model: nn.Module, path: str | Path) -> Path:
-    """Write ``model`` (a JointInitNet or JointDisplacementNet) atomically to ``path``."""
+    """Write ``model`` (a JointInitNet or JointDisplacementNet) atomically to ``path``; the
+    same weights give the same bytes."""
     path = Path(path)
-    with atomic_path(path) as tmp:
-        torch.save(model_record(model), tmp)
+    atomic_write_bytes(path, torch_bytes(model_record(model)))
     return path
 
 

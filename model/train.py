@@ -26,8 +26,8 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
-from model.model_io import save_model
-from pipeline.atomic import atomic_path
+from model.model_io import save_model, torch_bytes
+from pipeline.atomic import atomic_write_bytes
 
 log = logging.getLogger("model.train")
 
@@ -234,5 +234,4 @@ def _save_checkpoint(path: Path, model: nn.Module, optimizer, scheduler, generat
     record = {"epoch": epoch, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
               "scheduler": scheduler.state_dict(), "rng": _rng_state(generator), "history": history, "key": key,
               "best": best}
-    with atomic_path(path) as tmp:
-        torch.save(record, tmp)
+    atomic_write_bytes(path, torch_bytes(record))

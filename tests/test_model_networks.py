@@ -246,6 +246,18 @@ def test_model_file_round_trip(template, tmp_path):
     assert load_model(save_model(init_net, tmp_path / "init.pt")).config == init_net.config
 
 
+def test_the_same_weights_give_the_same_file_bytes(template, tmp_path):
+    """The file's bytes depend on the weights alone (not on the temporary name of the atomic
+    write), so DVC sees a retrained but identical model as unchanged."""
+    net = JointDisplacementNet(template, **SMALL_DISP).eval()
+    a = save_model(net, tmp_path / "a" / "disp.pt").read_bytes()
+    b = save_model(net, tmp_path / "b" / "other_name.pt").read_bytes()
+    assert a == b
+    with torch.no_grad():
+        net.out.bias.add_(1e-3)
+    assert save_model(net, tmp_path / "c.pt").read_bytes() != a
+
+
 def test_model_file_without_length_scale_is_read_in_metres(template, tmp_path):
     """A file of the networks before length_scale (config without the key) rebuilds the
     network it was: lengths in metres (scale 1), not today's default."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pipeline.data.grab import iter_grab
@@ -75,7 +76,7 @@ def test_reader_round_trip(dataset):
 def test_same_params_same_bytes_for_any_worker_count(dataset, tmp_path, open_hand_path):
     root, rows, params, lib = dataset
     again = synthesize_mocap(lib, open_hand_path, tmp_path / "raw", MocapParams(**{**params.__dict__, "workers": 2}))
-    assert list(again["path"]) == list(rows["path"])
+    pd.testing.assert_frame_equal(again, rows)   # the manifest too (no timings in it)
     for rel in list(rows["path"]) + ["tools/subject_meshes/male/s1_rhand.ply"]:
         a = hashlib.md5((root / "raw" / rel).read_bytes()).hexdigest()
         b = hashlib.md5((tmp_path / "raw" / rel).read_bytes()).hexdigest()

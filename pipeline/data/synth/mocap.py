@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import functools
 import logging
-import time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -127,7 +126,6 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
         hard = failures >= 2
         synth = GraspSynthesizer(right_model, subject.betas, GraspSettings(attempts=15) if hard else GraspSettings())
         right, left = HandPoser(right_model, subject.betas), HandPoser(left_model, subject.betas)
-        start = time.perf_counter()
         seq = None
         for retry in range(1 if hard else ctx.params.retries + 1):  # a failed sequence retries with other seeds
             key = spec.seed_key if retry == 0 else (*spec.seed_key, retry)
@@ -138,7 +136,7 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
                 break
         failures = 0 if seq is not None else failures + 1
         info = {"object": name, "split": object_split(name), "side": spec.side, "written": seq is not None,
-                "seconds": time.perf_counter() - start, "path": spec.relative_path(ctx.subjects)}
+                "path": spec.relative_path(ctx.subjects)}
         if seq is not None:
             _write_sequence(ctx, spec, subject, seq)
             gf = seq["grasp_frame"]

@@ -14,7 +14,6 @@ spawn_key=(n,))``): any worker count gives the same files.
 from __future__ import annotations
 
 import functools
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -132,7 +131,6 @@ def _run_grasps(ctx: _Context, files: list[tuple[int, str]]) -> list[dict]:
     objects: dict[str, tuple[trimesh.Trimesh, ObjectGeometry]] = {}
     rows = []
     for n, meta in files:
-        start_time = time.perf_counter()
         rng = np.random.default_rng(np.random.SeedSequence(p.seed, spawn_key=(n,)))
         rec, scale = read_obman_meta(meta, p.shapenet_root, hand_model_path=ctx.hand_model_path)
         model = models[rec.side]
@@ -177,7 +175,7 @@ def _run_grasps(ctx: _Context, files: list[tuple[int, str]]) -> list[dict]:
             _write(ctx, n, rec, sbj, rel, vtemp_rel, seq, mesh, contact, model, betas)
         rows.append({"object": rec.object_name, "split": object_split(rec.object_name), "side": rec.side,
                      "written": keep, "path": rel, "frames": p.frames, "max_iv_cm3": max_iv,
-                     "source_grasp": str(meta), "seconds": time.perf_counter() - start_time})
+                     "source_grasp": str(meta)})
     return rows
 
 
