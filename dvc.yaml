@@ -1,13 +1,58 @@
 stages:
+  data_sources:
+    cmd: python -m stages.data_sources
+    always_changed: true
+    deps:
+    - stages/data_sources.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/source_fingerprint.py
+    - pipeline/errors.py
+    - pipeline/params.py
+    - stages/__init__.py
+    - stages/stage.py
+    params:
+    - data.source
+    - data.root
+    - data.smplx_model_dir
+    - objects.source
+    - objects.folder
+    - obman_seqs.source
+    - obman_seqs.root
+    - obman_seqs.shapenet_root
+    outs:
+    - data/sources
   hand_model:
     cmd: python -m stages.hand_model
     deps:
     - stages/hand_model.py
-    - pipeline/hand
-    - pipeline/geometry/rotations.py
+    - pipeline/__init__.py
     - pipeline/atomic.py
-    - pipeline/safe_pickle.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/rotations.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/measure.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/hand/open_hand/__init__.py
+    - pipeline/hand/open_hand/build.py
+    - pipeline/hand/open_hand/design.py
+    - pipeline/hand/open_hand/export.py
+    - pipeline/hand/open_hand/rig.py
+    - pipeline/hand/open_hand/shape_space.py
+    - pipeline/hand/open_hand/surface.py
+    - pipeline/hand/pose_space.py
+    - pipeline/hand/render.py
     - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     params:
     - hand_model
     outs:
@@ -20,8 +65,18 @@ stages:
     cmd: python -m stages.objects
     deps:
     - stages/objects.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/mesh_file.py
     - pipeline/data/objects.py
+    - pipeline/data/records.py
     - pipeline/data/splits.py
+    - pipeline/errors.py
+    - pipeline/params.py
+    - stages/__init__.py
+    - stages/stage.py
+    - data/sources/objects.json
     params:
     - objects
     outs:
@@ -30,17 +85,45 @@ stages:
     cmd: python -m stages.raw_mocap
     deps:
     - stages/raw_mocap.py
-    - data/objects
-    - ${hand.model_path}
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
     - pipeline/data/grab.py
+    - pipeline/data/intercap/__init__.py
+    - pipeline/data/intercap/layout.py
+    - pipeline/data/intercap/res_arrays.py
+    - pipeline/data/intercap/sequence.py
+    - pipeline/data/intercap/smplx_hand.py
+    - pipeline/data/mesh_file.py
     - pipeline/data/objects.py
     - pipeline/data/records.py
+    - pipeline/data/splits.py
+    - pipeline/data/synth/__init__.py
     - pipeline/data/synth/grasps.py
-    - pipeline/data/synth/sequences.py
     - pipeline/data/synth/mocap.py
-    - pipeline/parallel.py
+    - pipeline/data/synth/sequences.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
     - pipeline/geometry/object_field.py
-    - pipeline/hand
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/rotations.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/hand/pose_space.py
+    - pipeline/hand/rigid.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
+    - data/objects
+    - ${hand.model_path}
+    - data/sources/mocap.json
     params:
     - data
     - hand.model_path
@@ -54,16 +137,44 @@ stages:
     cmd: python -m stages.static_grasps
     deps:
     - stages/static_grasps.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/obman/__init__.py
+    - pipeline/data/obman/camera.py
+    - pipeline/data/obman/meta_format.py
+    - pipeline/data/obman/meta_writer.py
+    - pipeline/data/records.py
+    - pipeline/data/splits.py
+    - pipeline/data/synth/__init__.py
+    - pipeline/data/synth/grasps.py
+    - pipeline/data/synth/mocap.py
+    - pipeline/data/synth/sequences.py
+    - pipeline/data/synth/static.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/rotations.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/hand/pose_space.py
+    - pipeline/hand/rigid.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/objects
     - ${hand.model_path}
-    - pipeline/data/obman.py
-    - pipeline/data/objects.py
-    - pipeline/data/synth/grasps.py
-    - pipeline/data/synth/static.py
-    - pipeline/data/synth/mocap.py
-    - pipeline/parallel.py
-    - pipeline/geometry/object_field.py
-    - pipeline/hand
     params:
     - hand.model_path
     - static_grasps
@@ -76,19 +187,47 @@ stages:
     cmd: python -m stages.obman_seqs
     deps:
     - stages/obman_seqs.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/obman/__init__.py
+    - pipeline/data/obman/hand_fit.py
+    - pipeline/data/obman/meta_format.py
+    - pipeline/data/obman/meta_reader.py
+    - pipeline/data/records.py
+    - pipeline/data/splits.py
+    - pipeline/data/synth/__init__.py
+    - pipeline/data/synth/obman_seqs.py
+    - pipeline/errors.py
+    - pipeline/evaluation/__init__.py
+    - pipeline/evaluation/collision.py
+    - pipeline/evaluation/inside.py
+    - pipeline/evaluation/metrics.py
+    - pipeline/evaluation/seal.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/kabsch.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/rotations.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/hand/rigid.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/static_grasps
     - data/raw_mocap
     - ${hand.model_path}
-    - pipeline/data/synth/obman_seqs.py
-    - pipeline/data/obman.py
-    - pipeline/data/grab.py
-    - pipeline/data/splits.py
-    - pipeline/evaluation
-    - pipeline/geometry/object_field.py
-    - pipeline/geometry/rotations.py
-    - pipeline/parallel.py
-    - pipeline/atomic.py
-    - pipeline/hand
+    - data/sources/obman.json
     params:
     - obman_seqs
     - hand.model_path
@@ -101,19 +240,45 @@ stages:
     cmd: python -m stages.frames
     deps:
     - stages/frames.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/frames_build.py
+    - pipeline/data/grab.py
+    - pipeline/data/intercap/__init__.py
+    - pipeline/data/intercap/layout.py
+    - pipeline/data/intercap/res_arrays.py
+    - pipeline/data/intercap/sequence.py
+    - pipeline/data/intercap/smplx_hand.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/records.py
+    - pipeline/data/splits.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/raw_mocap
     - data/obman_seqs
     - ${hand.model_path}
-    - pipeline/data/frames.py
-    - pipeline/data/frames_build.py
-    - pipeline/data/feature_cache.py
-    - pipeline/data/grab.py
-    - pipeline/data/intercap.py
-    - pipeline/data/records.py
-    - pipeline/geometry/sensors.py
-    - pipeline/geometry/rotations.py
-    - pipeline/hand
-    - pipeline/parallel.py
+    - data/sources/mocap.json
     params:
     - data
     - hand.model_path
@@ -127,12 +292,41 @@ stages:
     cmd: python -m stages.cube
     deps:
     - stages/cube.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/frames
     - ${hand.model_path}
-    - pipeline/data/sensor_cache.py
-    - pipeline/data/feature_cache.py
-    - pipeline/geometry/sensors.py
-    - pipeline/parallel.py
     params:
     - hand.model_path
     - sensor.cube
@@ -145,19 +339,55 @@ stages:
     cmd: python -m stages.train_init
     deps:
     - stages/train_init.py
+    - model/__init__.py
+    - model/dataset.py
+    - model/disp_net.py
+    - model/init_net.py
+    - model/losses.py
+    - model/model_inputs.py
+    - model/model_io.py
+    - model/pointnet.py
+    - model/profiles.py
+    - model/train.py
+    - model/training.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/frames
     - data/cube
-    - model/training.py
-    - model/train.py
-    - model/dataset.py
-    - model/init_net.py
-    - model/pointnet.py
-    - model/losses.py
-    - model/profiles.py
-    - model/model_io.py
-    - pipeline/data/feature_cache.py
-    - pipeline/geometry/sensors.py
+    - ${hand.model_path}
     params:
+    - hand.model_path
     - train_init
     outs:
     - models/init.pt
@@ -174,18 +404,54 @@ stages:
     cmd: python -m stages.init_joints
     deps:
     - stages/init_joints.py
+    - model/__init__.py
+    - model/dataset.py
+    - model/disp_net.py
+    - model/init_joints.py
+    - model/init_net.py
+    - model/losses.py
+    - model/model_inputs.py
+    - model/model_io.py
+    - model/pointnet.py
+    - model/profiles.py
+    - model/train.py
+    - model/training.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - models/init.pt
     - data/frames
     - data/cube
-    - model/init_joints.py
-    - model/training.py
-    - model/train.py
-    - model/dataset.py
-    - model/init_net.py
-    - model/pointnet.py
-    - model/model_io.py
-    - pipeline/data/feature_cache.py
-    - pipeline/geometry/sensors.py
     params:
     - init_joints
     - train_init
@@ -198,16 +464,46 @@ stages:
     cmd: python -m stages.sphere
     deps:
     - stages/sphere.py
+    - model/__init__.py
+    - model/disp_net.py
+    - model/pointnet.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/frames
     - data/cube/objects.parquet
     - data/init_joints
     - ${hand.model_path}
-    - pipeline/data/sensor_cache.py
-    - pipeline/data/feature_cache.py
-    - pipeline/geometry/sensors.py
-    - pipeline/hand
-    - pipeline/parallel.py
-    - model/disp_net.py
     params:
     - hand.model_path
     - sensor.sphere
@@ -220,22 +516,54 @@ stages:
     cmd: python -m stages.train_disp
     deps:
     - stages/train_disp.py
+    - model/__init__.py
+    - model/dataset.py
+    - model/disp_net.py
+    - model/init_net.py
+    - model/losses.py
+    - model/model_inputs.py
+    - model/model_io.py
+    - model/pointnet.py
+    - model/profiles.py
+    - model/train.py
+    - model/training.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/frames
     - data/cube
     - data/sphere
     - ${hand.model_path}
-    - model/training.py
-    - model/train.py
-    - model/dataset.py
-    - model/disp_net.py
-    - model/pointnet.py
-    - model/losses.py
-    - model/profiles.py
-    - model/model_io.py
-    - pipeline/data/feature_cache.py
-    - pipeline/data/sensor_cache.py
-    - pipeline/geometry/sensors.py
-    - pipeline/hand
     params:
     - hand.model_path
     - train_disp
@@ -254,27 +582,69 @@ stages:
     cmd: python -m stages.predict
     deps:
     - stages/predict.py
+    - model/__init__.py
+    - model/baseline.py
+    - model/dataset.py
+    - model/disp_net.py
+    - model/fit_mano.py
+    - model/inference_params.py
+    - model/init_net.py
+    - model/model_inputs.py
+    - model/model_io.py
+    - model/network_runners.py
+    - model/pointnet.py
+    - model/predictions.py
+    - model/predictor.py
+    - model/sensor_inputs.py
+    - model/trained_predictor.py
+    - model/trajectory.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/data/user_files.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - models/init.pt
     - models/disp.pt
     - data/frames
     - data/cube
     - ${hand.model_path}
-    - model/inference.py
-    - model/predictions.py
-    - model/init_net.py
-    - model/disp_net.py
-    - model/pointnet.py
-    - model/model_io.py
-    - pipeline/data/frames.py
-    - pipeline/data/sensor_cache.py
-    - pipeline/data/feature_cache.py
-    - pipeline/geometry/sensors.py
-    - pipeline/hand
     params:
     - hand.model_path
     - frames.fps
     - sensor.cube
     - sensor.sphere
+    - train_init.cube_points
     - predict
     outs:
     - data/predictions
@@ -285,16 +655,59 @@ stages:
     cmd: python -m stages.fit_mano
     deps:
     - stages/fit_mano.py
+    - model/__init__.py
+    - model/baseline.py
+    - model/dataset.py
+    - model/disp_net.py
+    - model/fit_mano.py
+    - model/inference_params.py
+    - model/init_net.py
+    - model/model_inputs.py
+    - model/network_runners.py
+    - model/pointnet.py
+    - model/predictions.py
+    - model/predictor.py
+    - model/sensor_inputs.py
+    - model/trajectory.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/data/user_files.py
+    - pipeline/errors.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/predictions
     - data/frames
     - ${hand.model_path}
-    - model/fit_mano.py
-    - model/predictions.py
-    - model/inference.py
-    - pipeline/geometry/distance_grid.py
-    - pipeline/geometry/object_field.py
-    - pipeline/hand
-    - pipeline/parallel.py
     params:
     - hand.model_path
     - fit_mano
@@ -307,14 +720,66 @@ stages:
     cmd: python -m stages.evaluate
     deps:
     - stages/evaluate.py
+    - model/__init__.py
+    - model/baseline.py
+    - model/dataset.py
+    - model/disp_net.py
+    - model/fit_mano.py
+    - model/inference_params.py
+    - model/init_net.py
+    - model/model_inputs.py
+    - model/network_runners.py
+    - model/pointnet.py
+    - model/predictions.py
+    - model/predictor.py
+    - model/scoring.py
+    - model/sensor_inputs.py
+    - model/trajectory.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/data/user_files.py
+    - pipeline/errors.py
+    - pipeline/evaluation/__init__.py
+    - pipeline/evaluation/collision.py
+    - pipeline/evaluation/inside.py
+    - pipeline/evaluation/metrics.py
+    - pipeline/evaluation/seal.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/hand/render.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
     - data/fits
     - data/frames
     - ${hand.model_path}
-    - model/scoring.py
-    - model/predictions.py
-    - pipeline/evaluation
-    - pipeline/hand
-    - pipeline/parallel.py
     params:
     - hand.model_path
     - evaluate
@@ -322,4 +787,6 @@ stages:
     - plots/predict
     metrics:
     - metrics/eval.json:
+        cache: false
+    - metrics/eval_val.json:
         cache: false

@@ -101,13 +101,13 @@ train_init:
   use_synthetic: true      # false: leave out the synthesized ObMan sequences (Table 3)
   window: 10               # the initializer is per frame: short windows = more varied batches (paper: 30)
   stride: 10               # non-overlapping: each frame once an epoch (paper: 15)
-  threads: 2               # torch threads: both cores (1.3x faster than 1 when nothing else runs; README)
+  threads: 2               # torch threads: both cores (1.3x faster than 1 when nothing else runs; docs/experiments.md)
   workers: 0               # DataLoader processes
   cache_segments: 1024     # decoded segments kept in memory (~60 KB each here; all of the default
                            # data's 565: reading them again each epoch took 13 of 33 s)
 
 init_joints:
-  train_mode: kfold        # none | noise | kfold: how the train split's joints are made test-like (README)
+  train_mode: kfold        # none | noise | kfold: how the train split's joints are made test-like (chosen on val; docs/design.md)
   folds: 2                 # kfold: models trained on the other folds' objects predict each fold
   seed: 0
   chunk_frames: 512
@@ -117,8 +117,8 @@ train_disp:
   enabled: true            # false: no displacement network (Table 3: w/o displacement)
   profile: default         # default (CPU: d=64, 1 block) | paper (d=256, 4 heads, 2 blocks)
   use_attention: true      # false: per-token MLP layers instead of attention (Table 3)
-  loss: distance           # distance: mean joint distance (m, the MPJPE) | mse: the paper's squared error (README)
-  surface_weight: 0.3      # + this times the error of the joints' distance to the sensed surface (README; 0: none)
+  loss: distance           # distance: mean joint distance (m, the MPJPE) | mse: the paper's squared error (chosen on val; docs/design.md)
+  surface_weight: 0.3      # + this times the error of the joints' distance to the sensed surface (0: none; chosen on val, docs/experiments.md)
   select_best: true        # keep the weights with the lowest val loss, the untrained start (zero
                            # displacement) included: the network must beat the initializer on unseen objects
   epochs: 8
@@ -135,10 +135,11 @@ train_disp:
   cache_segments: 1024     # decoded segments kept in memory (~650 KB each at k = 64: 370 MB for all 565)
 
 # Inference on the held-out splits (stages predict -> fit_mano -> evaluate; also `gears predict`).
-# The sensor settings come from frames.fps and sensor.cube / sensor.sphere, as in training.
+# The frame rate and sensor settings come from the model files (models/*.pt record what they were
+# trained on); a frames.fps, sensor.cube / sensor.sphere or train_init.cube_points here that
+# disagrees with them is refused.
 predict:
   splits: [test, val]
-  cube_points: 128          # points fed to the initializer: must equal train_init.cube_points
   window: 30                # displacement-network window (frames) and stride; overlaps are averaged
   stride: 15
   refine_iterations: 0      # >0: re-sense at the refined joints and run the displacement net again
@@ -153,13 +154,13 @@ fit_mano:
   smooth: 0.1
   accel: 0.01
   penetration: 3.0          # weight of the hand's depth inside the object (mm^2 per vertex and frame; 0: the
-                            # paper's joints-only fit; README "MANO fitting")
+                            # paper's joints-only fit; chosen on val, docs/design.md "MANO fitting")
   penetration_steps: 2      # L-BFGS outer steps with the penetration term, after the joint fit
   threads: 1
   workers: 2                # processes (one object's segments each)
 
 evaluate:
-  split: test               # unseen objects
+  splits: [val, test]       # held-out objects: val for every choice, test for the final results only
   iv_pitch: 0.005           # m
   render_sequences: 3       # test segments (distinct objects) drawn under plots/predict/
   render_frames: 2

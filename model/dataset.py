@@ -27,7 +27,8 @@ from torch.utils.data import Dataset
 from pipeline.data.feature_cache import (CacheError, check_schema, column_array, read_object_samples, read_row_group,
                                          read_sequences)
 from pipeline.data.sensor_cache import unpack_sphere
-from pipeline.geometry.sensors import MIRROR, points_in_frame
+from pipeline.geometry.mirror import MIRROR
+from pipeline.geometry.sensors import points_in_frame
 
 FRAME_COLS = ["traj", "joints_local", "wrist_pos", "wrist_rot", "object_rot", "object_transl"]
 

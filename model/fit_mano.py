@@ -36,8 +36,11 @@ import numpy as np
 import torch
 import trimesh
 
+from pipeline.errors import UserError
 from pipeline.geometry.distance_grid import DistanceGrid
+from pipeline.geometry.kabsch import kabsch_rotation
 from pipeline.geometry.object_field import ObjectField
+from pipeline.geometry.object_frame import to_object_frame
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from pipeline.hand.ik import analytic_ik
 from pipeline.hand.joints import JointModel, posed_joints
@@ -50,7 +53,7 @@ GRID_PITCH = 0.002  # m: lattice of the object's signed distance for the penetra
 REACH = 0.01        # m: vertices nearer the object than this in some frame enter the term
 
 
-class FitInputError(ValueError):
+class FitInputError(UserError, ValueError):
     """Target joints of the wrong shape or with non-finite values."""
 
 
@@ -67,7 +70,9 @@ class FitWeights:
 
 @dataclass(frozen=True)
 class ObjectTrack:
-    """The object a hand sequence interacts with, for the penetration term.
+    """The object a hand sequence interacts with, for the penetration term: its distance
+    function and box in its own frame plus its pose in every frame of the fit (the mesh
+    queries themselves are :class:`ObjectField`'s).
 
     signed_distance: (N,3) points in the object's frame -> (N,) metres, negative inside;
     bounds (2,3) m: the object's box in that frame; rotations (T,3,3), translations (T,3):
@@ -100,7 +105,7 @@ class _Penetration:
                transl: torch.Tensor) -> torch.Tensor:
         """w sum min(d, 0)^2 over the subset's posed vertices, d in mm."""
         points = self.vertices.posed(model, betas, full_pose, transl)
-        depth = (self.grid(_object_frame(points, self.rotations, self.translations)) * 1000.0).clamp(max=0.0)
+        depth = (self.grid(to_object_frame(points, self.rotations, self.translations)) * 1000.0).clamp(max=0.0)
         return self.weight * (depth ** 2).sum()
 
 
@@ -118,17 +123,6 @@ class FitResult:
     joints: torch.Tensor
     joint_error_mm: float
     energy: float
-
-
-def kabsch_rotation(source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Rotation R minimizing sum |R s_i - t_i|^2 over centred-at-origin point sets.
-    source (P,3) or (B,P,3), target (B,P,3) -> (B,3,3), det +1."""
-    source = source.expand_as(target)
-    cov = target.transpose(-1, -2) @ source  # sum_i t_i s_i^T
-    u, _, vh = torch.linalg.svd(cov)
-    d = torch.sign(torch.linalg.det(u @ vh))
-    fix = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], -1))
-    return u @ fix @ vh
 
 
 def _ik_pose(template: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -224,11 +218,6 @@ class _VertexSubset:
         return skin(shaped, forward_kinematics(rot, rest, PARENTS_16), rest, self.weights) + transl[:, None]
 
 
-def _object_frame(points: torch.Tensor, rotations: torch.Tensor, translations: torch.Tensor) -> torch.Tensor:
-    """World points (T,P,3) -> the object's frame at each frame: R_t^T (p - t_t)."""
-    return torch.einsum("tpi,tij->tpj", points - translations[:, None], rotations)
-
-
 def _penetration_grid(obj: ObjectTrack, local_vertices: torch.Tensor) -> DistanceGrid | None:
     """The object's distance grid over the box where the hand's vertices (T,V,3, object
     frame) come within ``REACH`` of the object's box; None when they never do."""
@@ -298,8 +287,8 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
         trans = torch.as_tensor(obj.translations, dtype=dtype)
         def local_vertices() -> torch.Tensor:
             with torch.no_grad():
-                return _object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices,
-                                     rot, trans)
+                return to_object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices,
+                                       rot, trans)
 
         verts = local_vertices()
         grid = _penetration_grid(obj, verts)

@@ -39,8 +39,8 @@ class InitJointsParams:
     """params.yaml ``init_joints``: train_mode (noise | kfold | none), folds (kfold), seed
     (noise), chunk_frames (frames per forward pass), threads (torch)."""
 
-    train_mode: str = "noise"
-    folds: int = 3
+    train_mode: str = "kfold"
+    folds: int = 2
     seed: int = 0
     chunk_frames: int = 512
     threads: int = 2

@@ -22,7 +22,7 @@ NUM_JOINTS = 21
 
 def trajectory_length_mask(traj_dim: int = TRAJ_DIM) -> torch.Tensor:
     """(traj_dim,) bool, True on the channels of the trajectory feature that are lengths
-    (metres). The layout of :func:`pipeline.data.frames.trajectory_features`: per time
+    (metres). The layout of :func:`pipeline.geometry.trajectory_feature.trajectory_features`: per time
     offset 12 channels, 3 nearest-point offset + 3 wrist offset (lengths), then a 6-D
     rotation (unitless)."""
     if traj_dim % 12:

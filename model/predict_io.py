@@ -1,12 +1,19 @@
-"""What ``gears predict`` reads (models, params) and writes (hands.npz + per-frame meshes).
+"""What ``gears predict`` writes (hands.npz + per-frame meshes; it reads its models with
+:func:`model.trained_predictor.load_predictor`).
 
-Output directory layout (written into a temporary sibling and swapped in atomically):
+Output directory layout (files only ``gears predict`` writes; anything else in the directory is
+left alone):
 
 - ``hands.npz``: ``joints`` (T,21,3), ``vertices`` (T,V,3), ``global_orient`` (T,3),
   ``hand_pose`` (T,45), ``betas`` (10,), ``transl`` (T,3) at the input's frame rate for the
   input's side (a left hand's params are for the mirrored right model), plus ``faces``
   (F,3), ``network_joints`` and ``init_joints`` (T,21,3), ``fps``; metres, radians.
 - ``meshes/hand_{t:05d}.ply``: the hand of frame t (any mesh viewer opens them).
+
+``meshes/`` is built in a temporary sibling and swapped in whole (:func:`pipeline.atomic.atomic_dir`),
+then ``hands.npz`` is written atomically: every moment, the directory holds a complete set of
+meshes. A ``meshes/`` folder holding anything but ``hand_*.ply`` files is refused before writing
+(:class:`OutputDirError`): it is not ours to replace. No other file in the directory is touched.
 """
 
 from __future__ import annotations
@@ -16,36 +23,51 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from model.inference import GearsPredictor, InferenceParams, Prediction
-from model.model_io import ModelFileError, load_model
-from pipeline.atomic import atomic_dir
-from pipeline.hand.layer import load_hand_model
+from model.predictor import Prediction
+import io
+import re
+import shutil
+
+from pipeline.atomic import atomic_dir, atomic_write_bytes
+from pipeline.errors import UserError
 
 
-def load_predictor(model_dir: str | Path, hand_path: str | Path, params: InferenceParams) -> GearsPredictor:
-    """The predictor from ``model_dir/init.pt`` and ``model_dir/disp.pt`` and a right-hand
-    MANO-format file; a missing file is a :class:`ModelFileError` naming it."""
-    model_dir = Path(model_dir)
-    nets = []
-    for name in ("init.pt", "disp.pt"):
-        path = model_dir / name
-        if not path.is_file():
-            raise ModelFileError(f"{path}: model file not found (train it with dvc repro, or pass --model DIR)")
-        nets.append(load_model(path))
-    return GearsPredictor(nets[0], nets[1], load_hand_model(hand_path), params)
+MESH_NAME = re.compile(r"^hand_\d{5}\.ply$")
+
+
+class OutputDirError(UserError):
+    """An output directory whose ``meshes/`` holds files ``gears predict`` did not write."""
+
+
+def check_output_dir(out_dir: str | Path) -> None:
+    """Refuse ``out_dir`` when its ``meshes/`` holds anything but ``hand_NNNNN.ply`` files."""
+    meshes = Path(out_dir) / "meshes"
+    if meshes.is_dir():
+        foreign = sorted(p.name for p in meshes.iterdir() if not (p.is_file() and MESH_NAME.match(p.name)))
+        if foreign:
+            raise OutputDirError(f"{meshes}: holds files gears predict did not write ({', '.join(foreign[:3])}"
+                                 f"{', ...' if len(foreign) > 3 else ''}); choose another --out")
+    elif meshes.exists():
+        raise OutputDirError(f"{meshes}: exists and is not a folder; choose another --out")
 
 
 def write_prediction(pred: Prediction, out_dir: str | Path, meshes: bool = True) -> Path:
-    """Write ``hands.npz`` (and ``meshes/hand_*.ply`` when ``meshes``) into ``out_dir``."""
+    """Write ``hands.npz`` (and ``meshes/hand_*.ply`` when ``meshes``) into ``out_dir``; files
+    there that this function did not write are never touched (see the module docstring)."""
     out_dir = Path(out_dir)
-    with atomic_dir(out_dir) as tmp:
-        np.savez(tmp / "hands.npz", joints=pred.joints.astype(np.float32), vertices=pred.vertices.astype(np.float32),
-                 global_orient=pred.global_orient.astype(np.float32), hand_pose=pred.hand_pose.astype(np.float32),
-                 betas=pred.betas.astype(np.float32), transl=pred.transl.astype(np.float32), faces=pred.faces,
-                 network_joints=pred.network_joints.astype(np.float32),
-                 init_joints=pred.init_joints.astype(np.float32), fps=np.float64(pred.fps))
-        if meshes:
-            (tmp / "meshes").mkdir()
+    check_output_dir(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if meshes:
+        with atomic_dir(out_dir / "meshes") as tmp:
             for t, verts in enumerate(pred.vertices):
-                trimesh.Trimesh(verts, pred.faces, process=False).export(tmp / "meshes" / f"hand_{t:05d}.ply")
+                trimesh.Trimesh(verts, pred.faces, process=False).export(tmp / f"hand_{t:05d}.ply")
+    elif (out_dir / "meshes").is_dir():   # an earlier prediction's meshes (checked: only ours) no longer match
+        shutil.rmtree(out_dir / "meshes")
+    buffer = io.BytesIO()
+    np.savez(buffer, joints=pred.joints.astype(np.float32), vertices=pred.vertices.astype(np.float32),
+             global_orient=pred.global_orient.astype(np.float32), hand_pose=pred.hand_pose.astype(np.float32),
+             betas=pred.betas.astype(np.float32), transl=pred.transl.astype(np.float32), faces=pred.faces,
+             network_joints=pred.network_joints.astype(np.float32),
+             init_joints=pred.init_joints.astype(np.float32), fps=np.float64(pred.fps))
+    atomic_write_bytes(out_dir / "hands.npz", buffer.getvalue())
     return out_dir / "hands.npz"

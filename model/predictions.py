@@ -3,16 +3,17 @@ Parquet files they write.
 
 ``predict_split`` runs the networks on every segment of a split with the cube input read
 from the cube cache (exactly what the initializer was trained on) and the sphere sensed on
-the fly at the initialized joints (:meth:`model.inference.GearsPredictor.network_joints`).
+the fly at the initialized joints (:meth:`model.predictor.GearsPredictor.network_joints`).
 ``fit_split`` fits MANO to each variant's joints (with the object, see
 :mod:`model.fit_mano`) and adds the trivial baseline (the mean
-training pose at the given wrist, :func:`model.inference.mean_pose_parameters`).
+training pose at the given wrist, :func:`model.baseline.mean_pose_parameters`).
 
 Files (``gears.schema`` tagged, one row group per (variant, segment), rows in frame order;
 all positions in the frames cache's canonical right-hand world, metres):
 
 - predictions ``{split}.parquet``: variant (``full`` | ``init_only``), sequence, frame,
-  joints (63).
+  joints (63); its params metadata records ``hand_sha256``, the hand model the networks
+  were trained with (:func:`check_predictions_hand`).
 - fits ``{split}.parquet``: variant (``full`` | ``init_only`` | ``baseline``), sequence,
   frame, global_orient (3), hand_pose (45), transl (3), betas (10, the segment's, repeated),
   joints (63, the fitted hand's). Vertices are not stored (2292 x 3 floats a frame would be
@@ -35,11 +36,16 @@ import trimesh
 from tqdm import tqdm
 
 from model.fit_mano import ObjectTrack
-from model.inference import (FitParams, GearsPredictor, Scene, fit_hand, mean_pose_parameters, mirrored_mesh,
-                             to_world)
+from model.baseline import mean_pose_parameters
+from model.inference_params import FitParams
+from model.model_inputs import ModelSettingsError, check_cube_cache, file_sha256
+from model.predictor import GearsPredictor, fit_hand
+from model.sensor_inputs import Scene, to_world
 from pipeline.data.feature_cache import (CacheError, check_schema, column_array, fixed_list, read_object_samples,
                                          read_row_group, read_sequences, write_row_groups)
-from pipeline.geometry.sensors import MIRROR, ObjectPoints, points_in_frame
+from pipeline.data.mesh_file import read_mesh
+from pipeline.geometry.mirror import MIRROR, mirrored_mesh
+from pipeline.geometry.sensors import ObjectPoints, points_in_frame
 from pipeline.hand.layer import HandModel
 from pipeline.parallel import map_jobs
 
@@ -102,7 +108,7 @@ def segment_object_mesh(frames_dir: Path, name: str, mirrored: bool) -> trimesh.
     path = Path(frames_dir) / "objects" / f"{name}.ply"
     if not path.is_file():
         raise CacheError(f"{path}: object mesh not found (rerun the frames stage)")
-    mesh = trimesh.load(path, process=False, force="mesh")
+    mesh = read_mesh(path)
     return mirrored_mesh(mesh) if mirrored else mesh
 
 
@@ -121,11 +127,16 @@ def _rows(variant: str, name: str, values: dict[str, np.ndarray]) -> pa.Table:
 
 
 def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: str | Path, split: str,
-                  out_path: str | Path, cube_points: int | None) -> pd.DataFrame:
+                  out_path: str | Path, init_name: str = "the initializer") -> pd.DataFrame:
     """Network joints (full and init_only, world) for every segment of ``split`` written to
-    ``out_path``; returns per-segment rows (sequence, object, frames, mpjpe_mm per variant:
-    the network joints against the ground truth, wrist frame)."""
+    ``out_path``, the initializer fed the first ``predictor.sensors.cube.points`` cached cube
+    points (the caches must hold what the initializer ``init_name`` was trained on, see
+    :func:`model.model_inputs.check_cube_cache`); returns per-segment rows (sequence,
+    object, frames, mpjpe_mm (21 joints) and mpjpe20_mm (the 20 predicted: the wrist is an
+    input) per variant: the network joints against the ground truth, wrist frame)."""
     frames_dir, cube_dir = Path(frames_dir), Path(cube_dir)
+    check_cube_cache(frames_dir, cube_dir, predictor.sensors, init_name)
+    cube_points = predictor.sensors.cube.points
     seqs = split_sequences(frames_dir, split)
     if seqs.empty:
         raise CacheError(f"{frames_dir}: no segments in split {split!r}")
@@ -145,9 +156,11 @@ def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: s
         row = {"sequence": seg.name, "object": obj_name, "frames": len(seg.traj)}
         for variant, local in (("full", joints.full), ("init_only", joints.init)):
             tables.append(_rows(variant, seg.name, {"joints": to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))
-            row[f"{variant}_mpjpe_mm"] = float(np.linalg.norm(local - seg.joints_local, axis=-1).mean() * 1e3)
+            error = np.linalg.norm(local - seg.joints_local, axis=-1)
+            row[f"{variant}_mpjpe_mm"] = float(error.mean() * 1e3)
+            row[f"{variant}_mpjpe20_mm"] = float(error[:, 1:].mean() * 1e3)
         stats.append(row)
-    write_row_groups(Path(out_path), tables, "predictions")
+    write_row_groups(Path(out_path), tables, "predictions", {"hand_sha256": predictor.sensors.hand_sha256})
     return pd.DataFrame(stats)
 
 
@@ -262,6 +275,17 @@ def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | P
     done = map_segment_groups(job, seqs, workers, f"fit_mano {split}", fit_params.threads)
     write_row_groups(Path(out_path), [t for _, tables, _ in done for t in tables], "fits")
     return pd.DataFrame([s for _, _, stats in done for s in stats])
+
+
+def check_predictions_hand(predictions_path: str | Path, hand_path: str | Path, source: str) -> None:
+    """Refuse fitting the predictions with a hand model file (given by ``source``) other
+    than the one the networks that made them were trained with."""
+    recorded = check_schema(Path(predictions_path), "predictions").get("hand_sha256")
+    digest = file_sha256(hand_path)
+    if recorded != digest:
+        raise ModelSettingsError(f"{source}: {hand_path} has sha256 {digest[:12]}... but {predictions_path} was "
+                                 f"predicted by networks trained with a hand model of sha256 "
+                                 f"{str(recorded)[:12]}... (rerun predict)")
 
 
 def fitted_hand(hand: HandModel, row: pd.Series) -> tuple[np.ndarray, np.ndarray]:

@@ -6,8 +6,10 @@ the prediction is the fitted hand (:func:`model.predictions.fitted_hand`), the o
 mesh from ``frames/objects`` (mirrored in its own frame, with the winding flipped, for a
 mirrored segment) at the frames' poses. Metrics: :func:`pipeline.evaluation.metrics.evaluate_sequence`.
 
-Aggregates are over frames (every frame of every segment counts once): MPJPE, PD and IV
-are frame means; C-IoU the mean over the frames where either contact map has a contact.
+Aggregates are over frames (every frame of every segment counts once): MPJPE (21 joints),
+MPJPE-20 (the 20 predicted joints: the wrist is an input), PD and IV are frame means; C-IoU
+the mean over the frames where the ground-truth hand has a contact, the same frames for
+every variant (``ciou_frames`` counts them).
 """
 
 from __future__ import annotations
@@ -22,12 +24,12 @@ import torch
 from model.predictions import (VARIANTS, fitted_hand, map_segment_groups, read_segment, read_variant_table,
                                segment_object_mesh, split_sequences)
 from pipeline.data.feature_cache import CacheError
-from pipeline.evaluation.metrics import IV_PITCH, ObjectGeometry, evaluate_sequence
+from pipeline.evaluation.metrics import CIOU_FRAME_SET, IV_PITCH, ObjectGeometry, evaluate_sequence
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import HandModelData
 from pipeline.hand.render import render_meshes
 
-METRIC_KEYS = ("mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct")
+METRIC_KEYS = ("mpjpe_mm", "mpjpe20_mm", "pd_mm", "iv_cm3", "ciou_pct")
 _SKIN = np.array([0.90, 0.72, 0.60])
 _OBJECT_COLOUR = np.array([0.55, 0.65, 0.80])
 
@@ -100,13 +102,16 @@ def _plain(x: float) -> float | None:
 
 
 def pooled_metrics(rows: pd.DataFrame) -> dict:
-    """Frame-pooled metrics of score rows: mean over all frames (C-IoU: over the frames with a
-    contact); None where undefined (no frames, or no contact anywhere)."""
-    out = {}
+    """Frame-pooled metrics of score rows: mean over all frames (C-IoU: over the ground-truth
+    contact frames, counted in ``ciou_frames``); None where undefined (no frames, or no
+    ground-truth contact anywhere)."""
+    out: dict = {}
     for k in METRIC_KEYS:
         values = np.concatenate([np.asarray(v, np.float64) for v in rows[f"{k}_per_frame"]]) if len(rows) else np.zeros(0)
         values = values[np.isfinite(values)]
         out[k] = _plain(values.mean()) if len(values) else None
+        if k == "ciou_pct":
+            out["ciou_frames"] = int(len(values))
     return out
 
 
@@ -141,9 +146,10 @@ def paired_difference(scores: pd.DataFrame, variant: str = "full", reference: st
 
 
 def summary(scores: pd.DataFrame) -> dict:
-    """The ``metrics/eval.json`` layout: per variant the pooled metrics, then ``per_object``
-    {object: {variant: metrics}}, ``full_minus_init_only`` (:func:`paired_difference`),
-    ``frames`` and ``sequences`` (counted once)."""
+    """The layout of an eval JSON (one split): per variant the pooled metrics, then
+    ``per_object`` {object: {variant: metrics}}, ``full_minus_init_only``
+    (:func:`paired_difference`), ``frames`` and ``sequences`` (counted once), and
+    ``ciou_frames`` {"set": which frames every C-IoU is over, "count": how many}."""
     variants = [v for v in VARIANTS if v in set(scores["variant"])]
     out: dict = {v: pooled_metrics(scores[scores["variant"] == v]) for v in variants}
     out["per_object"] = {obj: {v: pooled_metrics(g[g["variant"] == v]) for v in variants}
@@ -153,6 +159,10 @@ def summary(scores: pd.DataFrame) -> dict:
     first = scores[scores["variant"] == variants[0]]
     out["frames"] = int(first["frames"].sum())
     out["sequences"] = int(len(first))
+    counts = {out[v]["ciou_frames"] for v in variants}
+    if len(counts) != 1:
+        raise ValueError(f"C-IoU over different frame counts per variant: {sorted(counts)}")
+    out["ciou_frames"] = {"set": CIOU_FRAME_SET, "count": counts.pop()}
     return out
 
 

@@ -26,15 +26,16 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
-from model.model_io import save_model, torch_bytes
+from model.model_io import torch_bytes
 from pipeline.atomic import atomic_write_bytes
+from pipeline.errors import UserError
 
 log = logging.getLogger("model.train")
 
 LossFn = Callable[[nn.Module, dict], torch.Tensor]
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError, ValueError):
     """A checkpoint that cannot be read."""
 
 
@@ -56,11 +57,11 @@ class TrainConfig:
 
 @dataclass
 class TrainResult:
-    """model (trained, eval mode), model_path, history: one dict of metrics per epoch;
-    best_epoch: with ``select_best``, the epoch whose weights were kept (-1: the start)."""
+    """model (trained, eval mode), history: one dict of metrics per epoch; best_epoch: with
+    ``select_best``, the epoch whose weights were kept (-1: the start). The caller saves the
+    model with what it was trained on (:func:`model.model_io.save_model`)."""
 
     model: nn.Module
-    model_path: Path
     history: list[dict]
     best_epoch: int | None = None
 
@@ -132,12 +133,11 @@ def _mean_loss(model: nn.Module, loader: DataLoader, loss_fn: LossFn, device: to
 
 def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConfig, out_dir: str | Path,
           *, val_dataset: Dataset | None = None, live_dir: str | Path | None = None,
-          model_name: str = "model.pt", progress: bool = True, data_tag: str | None = None) -> TrainResult:
+          progress: bool = True, data_tag: str | None = None) -> TrainResult:
     """Train ``model`` (built after :func:`seed_everything`) on ``dataset`` (items: dicts of
     tensors, collated by stacking) minimizing ``loss_fn(model, batch)``.
 
-    Writes ``out_dir/checkpoint.pt`` after every epoch and ``out_dir/{model_name}`` (see
-    :func:`model.model_io.load_model`) at the end; DVCLive logs ``train/loss`` (mean
+    Writes ``out_dir/checkpoint.pt`` after every epoch; DVCLive logs ``train/loss`` (mean
     over the epoch's batches), ``val/loss`` (when ``val_dataset`` is given) and ``lr`` to
     ``live_dir`` (default ``out_dir/live``). An existing checkpoint with the same settings
     is resumed; one with different settings is set aside (logged) and training starts over.
@@ -218,8 +218,7 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
         model.load_state_dict(best[2])
         log.info("kept the weights of %s (val/loss %.4g)", "the start" if best[1] < 0 else f"epoch {best[1]}", best[0])
     model.eval()
-    model_path = save_model(model, out_dir / model_name)
-    return TrainResult(model, model_path, history, None if best is None else best[1])
+    return TrainResult(model, history, None if best is None else best[1])
 
 
 def _log_epoch(live, metrics: dict) -> None:

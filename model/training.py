@@ -37,19 +37,19 @@ class InitTrainParams:
     segments each dataset keeps (see :class:`model.dataset.WindowDataset`)."""
 
     profile: str = "default"
-    epochs: int = 5
+    epochs: int = 10
     batch_size: int = 32
     lr: float = 2e-3
-    t0: int = 5
+    t0: int = 10
     eta_min: float = 5e-5
     seed: int = 0
     cube_points: int = 128
     use_synthetic: bool = True
     window: int = 10
     stride: int = 10
-    threads: int = 1
+    threads: int = 2
     workers: int = 0
-    cache_segments: int = 256
+    cache_segments: int = 1024
     select_best: bool = False    # keep the lowest-val-loss weights instead of the last
 
 
@@ -63,21 +63,21 @@ class DispTrainParams:
     enabled: bool = True
     profile: str = "default"
     use_attention: bool = True
-    loss: str = "mse"            # mse (the paper's) | distance (mean joint distance): model.losses.DISP_LOSSES
-    surface_weight: float = 0.0  # weight of model.losses.surface_distance_loss added to it (0: none)
+    loss: str = "distance"       # mse (the paper's) | distance (mean joint distance): model.losses.DISP_LOSSES
+    surface_weight: float = 0.3  # weight of model.losses.surface_distance_loss added to it (0: none)
     select_best: bool = True
-    epochs: int = 4
+    epochs: int = 8
     batch_size: int = 16
     lr: float = 1e-3
-    t0: int = 4
+    t0: int = 8
     eta_min: float = 5e-5
     seed: int = 0
     use_synthetic: bool = True
     window: int = 30
     stride: int = 15
-    threads: int = 1
+    threads: int = 2
     workers: int = 0
-    cache_segments: int = 256
+    cache_segments: int = 1024
 
 
 def train_config(params: InitTrainParams | DispTrainParams) -> TrainConfig:
@@ -125,7 +125,7 @@ def train_init_net(frames_dir: str | Path, cube_dir: str | Path, params: InitTra
     start_at_mean_pose(model, mean_joints(train_set))
     tag = cache_fingerprint(frames_dir, cube_dir) + f"|objects={list(objects) if objects else None}"
     return train(model, train_set, init_batch_loss, train_config(params), run_dir,
-                 val_dataset=val_set if len(val_set) else None, live_dir=live_dir, model_name="init.pt",
+                 val_dataset=val_set if len(val_set) else None, live_dir=live_dir,
                  progress=progress, data_tag=tag)
 
 
@@ -199,7 +199,7 @@ def train_disp_net(frames_dir: str | Path, cube_dir: str | Path, sphere_dir: str
         tag += f"|surface={params.surface_weight}"
     return train(model, sets[0], partial(disp_batch_loss, kind=params.loss, surface_weight=params.surface_weight),
                  train_config(params), run_dir,
-                 val_dataset=sets[1] if len(sets[1]) else None, live_dir=live_dir, model_name="disp.pt",
+                 val_dataset=sets[1] if len(sets[1]) else None, live_dir=live_dir,
                  progress=progress, data_tag=tag)
 
 

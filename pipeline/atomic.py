@@ -49,24 +49,45 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def _restore_interrupted_swap(path: Path) -> None:
+    """Put back the previous output of an :func:`atomic_dir` swap that was killed between its
+    two renames (``path`` missing, the old tree parked in ``.NAME.*.old/NAME``)."""
+    if path.exists():
+        return
+    for parked in sorted(path.parent.glob(f".{path.name}.*.old/{path.name}")):
+        os.replace(parked, path)
+        parked.parent.rmdir()
+        return
+
+
 @contextlib.contextmanager
 def atomic_dir(path: str | Path) -> Iterator[Path]:
     """Yield a fresh temporary directory next to ``path``; on success it replaces ``path``.
 
     On an exception the temporary directory is removed and ``path`` is left as it was, so
     a killed or failed stage never leaves a half-written output directory in its place.
+    The swap is two renames (old ``path`` parked aside, the new tree moved in): if the second
+    fails the old tree is moved back, and if the process is killed between them the next
+    ``atomic_dir`` on the same path moves it back first, so ``path`` ends as the old or the
+    new output, never neither.
     """
     import shutil
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _restore_interrupted_swap(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         yield tmp
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.replace(path, old / path.name)
-            os.replace(tmp, path)
+            try:
+                os.replace(tmp, path)
+            except BaseException:
+                os.replace(old / path.name, path)
+                old.rmdir()
+                raise
             shutil.rmtree(old)
         else:
             os.replace(tmp, path)

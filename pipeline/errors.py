@@ -1,8 +1,12 @@
 """Errors about the user's inputs, and running a command so they come out as one line.
 
-Every error type here is raised with a message naming the file and the problem; a command
-(a DVC stage or `gears`) prints it on one line and exits with status 2 instead of a
-traceback. Anything else is a bug and keeps its traceback.
+Every bad-input error type of the project derives from :class:`UserError` and is raised with
+a message naming the file or param and the problem; a command (a DVC stage or ``gears``)
+prints it on one line and exits with status 2 instead of a traceback. An OS error about a
+path the user gave (missing, a directory, not a directory, not readable) is treated the same.
+Anything else is a bug and keeps its traceback.
+
+This module imports nothing from the rest of the project, so any layer can use it.
 """
 
 from __future__ import annotations
@@ -10,33 +14,27 @@ from __future__ import annotations
 import sys
 from typing import Callable
 
+PATH_ERRORS = (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
 
-def user_errors() -> tuple[type[Exception], ...]:
-    """The error types that describe bad input. The model's types are included only when
-    torch is already loaded, so commands that do not need it start fast."""
-    from pipeline.data.feature_cache import CacheError
-    from pipeline.data.intercap import ModelRequiredError
-    from pipeline.data.records import DataFormatError
-    from pipeline.hand.model_file import HandModelFileError
-    from pipeline.safe_pickle import UnsafePickleError
 
-    errors: tuple[type[Exception], ...] = (HandModelFileError, UnsafePickleError, FileNotFoundError,
-                                           DataFormatError, CacheError, ModelRequiredError)
-    if "torch" in sys.modules:
-        from model.fit_mano import FitInputError
-        from model.model_io import ModelFileError
-        from model.train import CheckpointError
+class UserError(Exception):
+    """Bad input: the message names the file or param and the problem."""
 
-        errors += (ModelFileError, FitInputError, CheckpointError)
-    return errors
+
+def error_line(exc: BaseException) -> str:
+    """The one-line message of a user error (an OS error as ``path: reason``)."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        message = f"{exc.filename}: {exc.strerror}"
+    else:
+        message = str(exc) or type(exc).__name__
+    return " ".join(message.split())
 
 
 def run_command(main: Callable[[], int], name: str) -> int:
-    """``main()``'s exit status; a user error is printed as ``name: error: message`` -> 2."""
+    """``main()``'s exit status; a user error is printed as ``name: error: message`` on one
+    line of stderr -> 2."""
     try:
         return main()
-    except Exception as exc:
-        if not isinstance(exc, user_errors()):
-            raise
-        print(f"{name}: error: {exc}", file=sys.stderr)
+    except (UserError, *PATH_ERRORS) as exc:
+        print(f"{name}: error: {error_line(exc)}", file=sys.stderr)
         return 2

@@ -22,8 +22,10 @@ import numpy as np
 import numpy.lib.format as npy_format
 import scipy.sparse
 
+from pipeline.errors import UserError
 
-class UnsafePickleError(pickle.UnpicklingError):
+
+class UnsafePickleError(UserError, pickle.UnpicklingError):
     """A pickle asked for a global outside the allow-list."""
 
 

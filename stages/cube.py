@@ -7,24 +7,19 @@ per frame of data/frames, and metrics/cube.json (frames, valid fraction, bytes p
 from __future__ import annotations
 
 import dataclasses
-import json
-import logging
 import sys
-import time
 from pathlib import Path
 
 import torch
 
-from pipeline.atomic import atomic_write_text
 from pipeline.data.sensor_cache import CubeParams, build_cube, rest_hand_center
 from pipeline.hand.layer import load_hand_model
-from pipeline.params import dataclass_params, load_params, section
-from pipeline.errors import run_command
+from pipeline.params import dataclass_params, section
+from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
 OUT_DIR = Path("data/cube")
 METRICS = Path("metrics/cube.json")
-log = logging.getLogger("stages.cube")
 
 
 def cube_params(params: dict) -> CubeParams:
@@ -38,22 +33,21 @@ def cube_params(params: dict) -> CubeParams:
     return cfg
 
 
-def main() -> int:
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    cfg = cube_params(load_params())
-    start = time.perf_counter()
+def run(params: dict, timings: dict) -> dict:
+    cfg = cube_params(params)
     stats = build_cube(FRAMES_DIR, OUT_DIR, cfg)
     files = list(OUT_DIR.rglob("part-0.parquet"))
     frames = int(stats["frames"].sum())
     summary = {"frames": frames, "segments": int(len(stats)), "valid_fraction": round(float(stats["valid"].sum() / frames), 4),
                "inside_median": float(stats["inside_median"].median()),
                "bytes_per_frame": round(sum(f.stat().st_size for f in files) / frames, 1),
-               "center": [round(c, 4) for c in cfg.center], "side": cfg.side,
-               "seconds": round(time.perf_counter() - start, 1)}
-    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
-    log.info("%s", json.dumps(summary))
-    return 0
+               "center": [round(c, 4) for c in cfg.center], "side": cfg.side}
+    return summary
+
+
+def main() -> int:
+    return run_stage("cube", run, METRICS)
 
 
 if __name__ == "__main__":
-    sys.exit(run_command(main, "stages.cube"))
+    sys.exit(main())

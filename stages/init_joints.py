@@ -9,10 +9,8 @@ plain error, the noise's size).
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +22,9 @@ from model.init_joints import (InitJointsParams, add_noise, calibrate_noise, gro
                                predict_segment, write_init_joints)
 from model.model_io import load_model
 from model.training import InitTrainParams, train_init_net, train_objects
-from pipeline.atomic import atomic_write_text
-from pipeline.data.feature_cache import read_sequences
-from pipeline.params import dataclass_params, load_params, section
+from pipeline.data.feature_cache import CacheError, read_sequences
+from pipeline.params import dataclass_params, section
+from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")
@@ -37,17 +35,11 @@ METRICS = Path("metrics/init_joints.json")
 log = logging.getLogger("stages.init_joints")
 
 
-def main() -> int:
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    params = load_params()
+def run(params: dict, timings: dict) -> dict:
     train_cfg = dataclass_params(InitTrainParams, section(params, "train_init"), "train_init")
-    try:
-        cfg = dataclass_params(InitJointsParams, section(params, "init_joints"), "init_joints")
-    except ValueError as exc:
-        raise SystemExit(f"params.yaml: {exc}") from None
-    start = time.perf_counter()
+    cfg = dataclass_params(InitJointsParams, section(params, "init_joints"), "init_joints")
     torch.set_num_threads(cfg.threads)
-    model = load_model(MODEL)
+    model = load_model(MODEL).net
     splits = tuple(sorted(read_sequences(FRAMES_DIR)["split"].unique()))
     ds = WindowDataset(FRAMES_DIR, CUBE_DIR, splits, include_synthetic=True, cube_points=train_cfg.cube_points)
     seqs = ds.sequences
@@ -63,7 +55,7 @@ def main() -> int:
     if cfg.train_mode == "noise":
         val_names = [n for n, s in zip(names, seqs["split"]) if s == "val"]
         if not val_names:
-            raise SystemExit(f"{FRAMES_DIR}: init_joints.train_mode noise needs val segments to calibrate on")
+            raise CacheError(f"{FRAMES_DIR}: init_joints.train_mode noise needs val segments to calibrate on")
         noise = calibrate_noise([pred[n] - gt[n] for n in train_names], [pred[n] - gt[n] for n in val_names])
         stored.update(add_noise({n: pred[n] for n in train_names}, noise, cfg.seed))
         summary["noise_sigma_mm"] = round(float(1000 * np.sqrt((noise.sigma[1:] ** 2).sum(-1)).mean()), 3)
@@ -83,10 +75,12 @@ def main() -> int:
     for split in splits:
         sel = [n for n, s in zip(names, seqs["split"]) if s == split]
         summary["mpjpe_mm"][split] = round(mpjpe_mm([stored[n] for n in sel], [gt[n] for n in sel]), 3)
-    summary.update(frames=rows, seconds=round(time.perf_counter() - start, 1))
-    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
-    log.info("%s", json.dumps(summary))
-    return 0
+    summary.update(frames=rows)
+    return summary
+
+
+def main() -> int:
+    return run_stage("init_joints", run, METRICS)
 
 
 if __name__ == "__main__":

@@ -9,20 +9,31 @@ from __future__ import annotations
 
 import logging
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.data.objects import folder_objects, grab_objects, primitive_objects, write_library
-from pipeline.params import load_params, section
-from pipeline.errors import run_command
+from pipeline.params import ParamsError, dataclass_params, section
+from stages.stage import run_stage
 
 OUT_DIR = Path("data/objects")
 log = logging.getLogger("stages.objects")
 
 
-def main() -> int:
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    cfg = section(load_params(), "objects")
-    source = cfg.get("source", "grab")
+@dataclass(frozen=True)
+class ObjectsParams:
+    """params.yaml ``objects``: source (grab | primitives | folder), folder (the mesh folder
+    of source folder), sample_points (dense surface sample per object), seed."""
+
+    source: str = "grab"
+    folder: str | None = None
+    sample_points: int = 8192
+    seed: int = 0
+
+
+def run(params: dict, timings: dict) -> None:
+    cfg = dataclass_params(ObjectsParams, section(params, "objects"), "objects")
+    source = cfg.source
     if source == "grab":
         objects = grab_objects()
         if not objects:
@@ -31,15 +42,18 @@ def main() -> int:
     elif source == "primitives":
         objects = primitive_objects()
     elif source == "folder":
-        if not cfg.get("folder"):
-            raise SystemExit("params.yaml: objects.folder must name a mesh folder when objects.source is 'folder'")
-        objects = folder_objects(cfg["folder"])
+        if not cfg.folder:
+            raise ParamsError("params.yaml: objects.folder must name a mesh folder when objects.source is 'folder'")
+        objects = folder_objects(cfg.folder)
     else:
-        raise SystemExit(f"params.yaml: objects.source must be grab, primitives or folder, got {source!r}")
-    index = write_library(objects, OUT_DIR, int(cfg["sample_points"]), int(cfg["seed"]))
+        raise ParamsError(f"params.yaml: objects.source must be grab, primitives or folder, got {source!r}")
+    index = write_library(objects, OUT_DIR, cfg.sample_points, cfg.seed)
     log.info("wrote %d objects (%s) to %s", len(index), dict(index["split"].value_counts()), OUT_DIR)
-    return 0
+
+
+def main() -> int:
+    return run_stage("objects", run)
 
 
 if __name__ == "__main__":
-    sys.exit(run_command(main, "stages.objects"))
+    sys.exit(main())

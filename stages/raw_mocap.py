@@ -9,29 +9,25 @@ data/raw_mocap/manifest.parquet and metrics/raw_mocap.json.
 
 from __future__ import annotations
 
-import json
-import logging
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
 
-from pipeline.atomic import atomic_path, atomic_write_text
+from pipeline.atomic import atomic_path
 from pipeline.data.grab import iter_grab
-from pipeline.data.intercap import read_intercap_sequence
+from pipeline.data.intercap.sequence import read_intercap_sequence
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
-from pipeline.params import dataclass_params, load_params, section
-from pipeline.errors import run_command
+from pipeline.params import ParamsError, dataclass_params, section
+from stages.stage import run_stage
 
 OUT_DIR = Path("data/raw_mocap")
 METRICS = Path("metrics/raw_mocap.json")
-log = logging.getLogger("stages.raw_mocap")
 
 
-def summarize(rows: pd.DataFrame, seconds: float) -> dict:
+def summarize(rows: pd.DataFrame) -> dict:
     written = rows[rows["written"]]
-    out = {"planned": int(len(rows)), "written": int(len(written)), "seconds": round(seconds, 1),
+    out = {"planned": int(len(rows)), "written": int(len(written)),
            "per_split": {k: int(v) for k, v in written["split"].value_counts().items()},
            "left_fraction": round(float((written["side"] == "left").mean()), 3) if len(written) else 0.0,
            "frames": int(written["frames"].sum()) if len(written) else 0}
@@ -45,22 +41,18 @@ def summarize(rows: pd.DataFrame, seconds: float) -> dict:
     return out
 
 
-def main() -> int:
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    params = load_params()
+def run(params: dict, timings: dict) -> dict:
     data = section(params, "data")
     source = data.get("source", "synthetic")
-    start = time.perf_counter()
     if source == "synthetic":
         cfg = dataclass_params(MocapParams, section(params, "raw_mocap"), "raw_mocap")
         rows = synthesize_mocap("data/objects", section(params, "hand")["model_path"], OUT_DIR, cfg)
-        summary = summarize(rows, time.perf_counter() - start)
+        summary = summarize(rows)
     elif source == "grab":
         records = list(iter_grab(data["root"], skip_bad=bool(data.get("skip_bad", False))))
         rows = pd.DataFrame([{"path": r.name, "side": r.side, "object": r.object_name, "frames": r.num_frames}
                              for r in records])
-        summary = {"source": "grab", "root": str(data["root"]), "records": len(records),
-                   "seconds": round(time.perf_counter() - start, 1)}
+        summary = {"source": "grab", "root": str(data["root"]), "records": len(records)}
     elif source == "intercap":
         files = sorted(Path(data["root"]).glob("Res/*/*/*/res.pkl"))
         if not files:
@@ -69,16 +61,17 @@ def main() -> int:
                                           hand_model_path=section(params, "hand")["model_path"]) for f in files]
         rows = pd.DataFrame([{"path": str(f), "side": "right", "object": r.object_name, "frames": r.num_frames}
                              for f, r in zip(files, records)])
-        summary = {"source": "intercap", "root": str(data["root"]), "records": len(records),
-                   "seconds": round(time.perf_counter() - start, 1)}
+        summary = {"source": "intercap", "root": str(data["root"]), "records": len(records)}
     else:
-        raise SystemExit(f"params.yaml: data.source must be synthetic, grab or intercap, got {source!r}")
+        raise ParamsError(f"params.yaml: data.source must be synthetic, grab or intercap, got {source!r}")
     with atomic_path(OUT_DIR / "manifest.parquet") as tmp:
         rows.to_parquet(tmp, index=False)
-    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
-    log.info("%s", json.dumps(summary))
-    return 0
+    return summary
+
+
+def main() -> int:
+    return run_stage("raw_mocap", run, METRICS)
 
 
 if __name__ == "__main__":
-    sys.exit(run_command(main, "stages.raw_mocap"))
+    sys.exit(main())

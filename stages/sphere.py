@@ -8,44 +8,38 @@ template-frame rotations from the analytic IK against the hand's flat, zero-shap
 
 from __future__ import annotations
 
-import json
-import logging
 import sys
-import time
 from pathlib import Path
 
 from model.disp_net import template_joints
-from pipeline.atomic import atomic_write_text
 from pipeline.data.sensor_cache import SphereParams, build_sphere
 from pipeline.hand.layer import load_hand_model
-from pipeline.params import dataclass_params, load_params, section
+from pipeline.params import dataclass_params, section
+from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")
 INIT_DIR = Path("data/init_joints")
 OUT_DIR = Path("data/sphere")
 METRICS = Path("metrics/sphere.json")
-log = logging.getLogger("stages.sphere")
 
 
-def main() -> int:
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    params = load_params()
+def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(SphereParams, section(section(params, "sensor"), "sphere", "params.yaml: sensor"),
                            "sensor.sphere")
     template = template_joints(load_hand_model(section(params, "hand")["model_path"])).numpy()
-    start = time.perf_counter()
     stats = build_sphere(FRAMES_DIR, CUBE_DIR, INIT_DIR, OUT_DIR, cfg, template)
     frames = int(stats["frames"].sum())
     files = list(OUT_DIR.rglob("part-0.parquet"))
     summary = {"frames": frames, "segments": int(len(stats)), "radius": cfg.radius, "k": cfg.k,
                "points_per_frame": round(float(stats["points"].sum() / frames), 1),
                "joints_with_points_per_frame": round(float(stats["joints_with_points"].sum() / frames), 2),
-               "bytes_per_frame": round(sum(f.stat().st_size for f in files) / frames, 1),
-               "seconds": round(time.perf_counter() - start, 1)}
-    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
-    log.info("%s", json.dumps(summary))
-    return 0
+               "bytes_per_frame": round(sum(f.stat().st_size for f in files) / frames, 1)}
+    return summary
+
+
+def main() -> int:
+    return run_stage("sphere", run, METRICS)
 
 
 if __name__ == "__main__":

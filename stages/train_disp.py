@@ -2,28 +2,26 @@
 
 Trains on the train windows of data/sphere (the initialized joints and their sphere
 features; params ``train_disp``), validates on val, logs to dvclive/train_disp, checkpoints
-under models/checkpoints/ and writes metrics/train_disp.json (time, and the val windows'
+under models/checkpoints/ and writes metrics/train_disp.json (epochs, losses, and the val windows'
 MPJPE of the initialized and of the refined joints). ``train_disp.enabled: false`` (the
 "w/o displacement" ablation) writes a network with a zero output layer and trains nothing.
 """
 
 from __future__ import annotations
 
-import json
-import logging
 import sys
-import time
 from pathlib import Path
 
 import torch
 
 from model.dataset import WindowDataset
 from model.disp_net import template_joints
+from model.model_inputs import disp_inputs, file_sha256
 from model.model_io import save_model
 from model.training import DispTrainParams, build_disp_net, sphere_radius, train_disp_net, window_mpjpe
-from pipeline.atomic import atomic_write_text
 from pipeline.hand.layer import load_hand_model
-from pipeline.params import dataclass_params, load_params, section
+from pipeline.params import dataclass_params, section
+from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")
@@ -32,15 +30,12 @@ MODEL = Path("models/disp.pt")
 RUN_DIR = Path("models/checkpoints/train_disp")
 LIVE_DIR = Path("dvclive/train_disp")
 METRICS = Path("metrics/train_disp.json")
-log = logging.getLogger("stages.train_disp")
 
 
-def main() -> int:
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
-    params = load_params()
+def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(DispTrainParams, section(params, "train_disp"), "train_disp")
-    template = template_joints(load_hand_model(section(params, "hand")["model_path"]))
-    start = time.perf_counter()
+    hand_path = section(params, "hand")["model_path"]
+    template = template_joints(load_hand_model(hand_path))
     summary: dict = {"enabled": cfg.enabled, "use_attention": cfg.use_attention}
     if cfg.enabled:
         result = train_disp_net(FRAMES_DIR, CUBE_DIR, SPHERE_DIR, template, cfg, RUN_DIR, live_dir=LIVE_DIR)
@@ -49,7 +44,7 @@ def main() -> int:
         summary.update(epochs=len(result.history), train_loss=last["train/loss"], val_loss=last.get("val/loss"))
     else:
         model = build_disp_net(template, cfg, use_sensor=sphere_radius(FRAMES_DIR, SPHERE_DIR) > 0)
-    save_model(model, MODEL)
+    save_model(model, MODEL, disp_inputs(FRAMES_DIR, CUBE_DIR, SPHERE_DIR, file_sha256(hand_path), model.length_scale))
     torch.set_num_threads(cfg.threads)
     val = WindowDataset(FRAMES_DIR, CUBE_DIR, ("val",), cfg.window, cfg.stride, include_synthetic=False,
                         sphere_dir=SPHERE_DIR, with_cube=False)
@@ -62,10 +57,11 @@ def main() -> int:
             for name, value in summary.get("val", {}).items():
                 live.log_metric(f"val/{name}", value)
             live.next_step()
-    summary["seconds"] = round(time.perf_counter() - start, 1)
-    atomic_write_text(METRICS, json.dumps(summary, indent=2) + "\n")
-    log.info("%s", json.dumps(summary))
-    return 0
+    return summary
+
+
+def main() -> int:
+    return run_stage("train_disp", run, METRICS)
 
 
 if __name__ == "__main__":

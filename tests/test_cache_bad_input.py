@@ -85,7 +85,7 @@ def test_an_intercap_root_without_smplx_stops_the_frames_stage_with_one_line(tmp
 
     import yaml
 
-    from pipeline.data.intercap import ModelRequiredError
+    from pipeline.data.intercap.smplx_hand import ModelRequiredError
 
     res = tmp_path / "InterCap" / "Res" / "01" / "03" / "Seg_0" / "res.pkl"
     res.parent.mkdir(parents=True)

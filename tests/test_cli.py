@@ -10,7 +10,7 @@ import sys
 import numpy as np
 from matplotlib.image import imread
 
-from pipeline.cli import main
+from gears.cli import main
 from pipeline.hand.model_file import read_hand_model
 
 
@@ -40,7 +40,7 @@ def test_malicious_model_is_a_one_line_error(tmp_path):
 
     bad = tmp_path / "MANO_RIGHT.pkl"
     bad.write_bytes(pickle.dumps({"v_template": Evil()}))
-    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "hand", "render", "--model", str(bad),
+    proc = subprocess.run([sys.executable, "-m", "gears.cli", "hand", "render", "--model", str(bad),
                            "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
@@ -54,3 +54,17 @@ def test_hand_info_reports_measurements(open_hand_path, capsys):
     assert main(["hand", "info", "--model", str(open_hand_path)]) == 0
     info = json.loads(capsys.readouterr().out)
     assert 0.17 <= info["hand_length_m"] <= 0.20 and info["watertight"] and not info["self_intersecting"]
+
+
+def test_every_benchmark_is_a_gears_bench_command():
+    from gears.cli import build_parser
+
+    parser = build_parser()
+    for name in ("sensors", "metrics", "predict", "train"):
+        assert parser.parse_args(["bench", name]).func.__name__ == f"cmd_bench_{name}"
+
+
+def test_bench_train_refuses_an_unknown_profile_in_one_line(open_hand_path, capsys, one_torch_thread):
+    assert main(["bench", "train", "--hand", str(open_hand_path), "--profiles", "default", "huge"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["gears: error: --profiles: unknown profile 'huge' (known: default, paper)"]

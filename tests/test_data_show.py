@@ -9,8 +9,8 @@ import torch
 import trimesh
 from PIL import Image
 
-from pipeline.cli import main
-from pipeline.data.obman import write_obman_meta
+from gears.cli import main
+from pipeline.data.obman.meta_writer import write_obman_meta
 from pipeline.data.records import StaticGrasp
 from pipeline.data.synth.obman_seqs import ObmanSeqParams, _Context, _run_grasps
 from pipeline.data.synth.show import obman_sequence_strip

@@ -18,6 +18,7 @@ from dvc.repo import Repo
 
 from pipeline.hand.model_file import read_hand_model
 from pipeline.hand.open_hand.build import build_open_hand
+from tests.import_graph import import_closure, read_stages, stage_module
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,14 +75,15 @@ def _set_param(repo_dir: Path, dotted: str, value) -> None:
 
 
 def _ran(repo) -> set[str]:
-    return {s.addressing for s in repo.reproduce()}
+    """The stages a repro ran, but data_sources (it always runs)."""
+    return {s.addressing for s in repo.reproduce()} - {"data_sources"}
 
 
 def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
-        assert {s.addressing for s in ran} == {"hand_model", "objects", "raw_mocap", "static_grasps", "obman_seqs",
-                                               "frames", "cube", *TRAINING, *EVALUATION}
+        assert {s.addressing for s in ran} == {"data_sources", "hand_model", "objects", "raw_mocap", "static_grasps",
+                                               "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION}
         assert (repo_copy / "models/init.pt").is_file() and (repo_copy / "models/disp.pt").is_file()
         assert (repo_copy / "dvclive/train_disp/plots/metrics/train/loss.tsv").is_file()
         assert set(json.loads((repo_copy / "metrics/eval.json").read_text())) >= {"full", "init_only", "per_object"}
@@ -90,9 +92,19 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
         assert (repo_copy / "plots/open_hand_right.png").stat().st_size > 10_000
         start = time.perf_counter()
-        again = repo.reproduce()
-        assert again == [] and time.perf_counter() - start < 3.0
-        assert repo.status() == {}
+        again = repo.reproduce()   # data_sources always runs (fingerprints), and finds nothing changed
+        assert [s.addressing for s in again] == ["data_sources"] and time.perf_counter() - start < 5.0
+        assert repo.status() == {"data_sources": ["always changed"]}
+        # editing a code file makes exactly the stages that import it stale (deps follow the code)
+        for rel in ("pipeline/geometry/object_field.py", "model/fit_mano.py", "pipeline/data/splits.py"):
+            importers = {name for name, stage in read_stages(repo_copy).items()
+                         if repo_copy / rel in import_closure(stage_module(stage), repo_copy)}
+            assert importers, rel
+            source = (repo_copy / rel).read_text()
+            (repo_copy / rel).write_text(source + "\n# edited\n")
+            assert set(repo.status()) - {"data_sources"} == importers, rel
+            (repo_copy / rel).write_text(source)
+        assert repo.status() == {"data_sources": ["always changed"]}
         manifest = pd.read_parquet(repo_copy / "data/raw_mocap/manifest.parquet")
         assert set(manifest["object"]) == set(TINY_OBJECTS)
         seqs = pd.read_parquet(repo_copy / "data/obman_seqs/manifest.parquet")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.cli import main
+from gears.cli import main
 from pipeline.evaluation.metrics import ObjectGeometry, evaluate_sequence
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.layer import HandModel
@@ -63,7 +63,10 @@ def test_evaluate_writes_the_metrics(files, open_hand_path, tmp_path, capsys):
     res = json.loads(out.read_text())
     assert res["mpjpe_mm"] == pytest.approx(2.0)
     assert res["mpjpe_mm_per_frame"] == pytest.approx([2.0] * T)
+    assert res["mpjpe20_mm"] == pytest.approx(2.0)          # every joint, the wrist too, is 2 mm off
     exp = files["expected"]
+    # C-IoU over the ground truth's contact frames (here every frame: the hand rests on the box)
+    assert res["ciou_frame_set"] == "ground-truth contact frames" and res["ciou_frames"] == exp["ciou_frames"] == T
     for key in ("pd_mm", "iv_cm3", "ciou_pct"):
         assert res[key] == pytest.approx(exp[key]) and len(res[f"{key}_per_frame"]) == T
     # the hand rests in the box top the same way in every frame (it moves with the box)

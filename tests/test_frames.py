@@ -10,10 +10,12 @@ import torch
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from pipeline.data.frames import (TRAJ_OFFSETS, FrameParams, SurfaceQuery, canonical_segments, hand_joints,
-                                  interaction_segments, mirror_record, resample_record, trajectory_features)
+from pipeline.data.frames import (FrameParams, canonical_segments, hand_joints, interaction_segments, mirror_record,
+                                  resample_record)
 from pipeline.data.grab import LEFT_HAND_IDS, RIGHT_HAND_IDS
 from pipeline.data.records import DataFormatError, SequenceRecord
+from pipeline.geometry.object_field import ObjectField
+from pipeline.geometry.trajectory_feature import TRAJ_OFFSETS, trajectory_features
 from pipeline.hand.layer import model_with_template
 
 
@@ -109,7 +111,7 @@ def test_canonical_segments_of_a_record(open_hand):
     contact[200:, 1] = LEFT_HAND_IDS[0]                  # the left hand touches from frame 200 on
     rec = _record(t=t, contact=contact)
     box = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
-    segs = canonical_segments(rec, open_hand, SurfaceQuery(box), FrameParams())
+    segs = canonical_segments(rec, open_hand, ObjectField(box), FrameParams())
     assert len(segs) == 1
     seg = segs[0]
     assert seg.start == 0 and seg.num_frames == 50       # 120 fps -> 30; frames 0..49 before the left hand
@@ -126,7 +128,7 @@ def test_far_object_gives_no_segment(open_hand):
     rec = _record(t=120)
     rec.object_translation = rec.object_translation + np.array([5.0, 0, 0])
     box = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
-    assert canonical_segments(rec, open_hand, SurfaceQuery(box), FrameParams()) == []
+    assert canonical_segments(rec, open_hand, ObjectField(box), FrameParams()) == []
 
 
 def test_bad_records_are_refused(open_hand):
@@ -141,5 +143,5 @@ def test_bad_records_are_refused(open_hand):
         empty.validate("seq.npz")
     with pytest.raises(DataFormatError, match="frame rate"):
         resample_record(_record(t=40, fps=0.0), 30.0)
-    with pytest.raises(DataFormatError, match="no faces"):
-        SurfaceQuery(trimesh.Trimesh(vertices=np.zeros((3, 3)), faces=np.zeros((0, 3), int)))
+    with pytest.raises(ValueError, match="no faces"):
+        ObjectField(trimesh.Trimesh(vertices=np.zeros((3, 3)), faces=np.zeros((0, 3), int)))

@@ -12,13 +12,17 @@ import torch
 import trimesh
 
 from model.disp_net import rotate_to_wrist_frame
-from model.inference import (FitParams, GearsPredictor, InferenceParams, Trajectory, TrajectoryInputError,
-                             canonical_scene, mean_pose_parameters, read_trajectory_file, run_disp_net, window_plan)
+from model.baseline import mean_pose_parameters
+from model.inference_params import FitParams, InferenceParams
+from model.network_runners import run_disp_net, window_plan
+from model.predictor import GearsPredictor
+from model.sensor_inputs import canonical_scene
+from model.trajectory import Trajectory, TrajectoryInputError, read_trajectory_file
 from pipeline.data.records import DataFormatError
 from pipeline.geometry.rotations import axis_angle_to_matrix, mirror_axis_angle
 from pipeline.hand.ik import analytic_ik
 from pipeline.hand.layer import HandModel
-from tests.oracle_models import oracle_init_net, zero_disp_net
+from tests.oracle_models import oracle_init_net, oracle_settings, zero_disp_net
 from tests.penetration_cases import cutting_box, max_depth_mm
 
 
@@ -27,6 +31,9 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 POSE = np.linspace(-0.3, 0.5, 45) * np.tile([0.2, 0.1, 1.0], 15)   # a moderate grasp-like articulation
 BETAS = np.linspace(-0.8, 0.8, 10)
+# the fit the known answers assume: a weak shape prior (the known hand's shape is far from the
+# mean) and no penetration term unless a test sets one
+KNOWN_FIT = FitParams(betas=0.01, penetration=0.0)
 
 
 def known_hand(open_hand, side: str, frames: int = 61, fps: float = 60.0):
@@ -54,10 +61,12 @@ def known_hand(open_hand, side: str, frames: int = 61, fps: float = 60.0):
 
 
 @pytest.mark.parametrize("side", ["right", "left"])
-def test_known_networks_recover_the_hand_at_the_input_rate(open_hand, side):
+def test_known_networks_recover_the_hand_at_the_input_rate(open_hand, open_hand_path, side):
     traj, mesh, gt_v, gt_j, local = known_hand(open_hand, side)
     hand = HandModel(open_hand)
-    pred = GearsPredictor(oracle_init_net(local), zero_disp_net(hand), hand).predict(traj, mesh, "box")
+    init, disp = oracle_init_net(local), zero_disp_net(hand)
+    pred = GearsPredictor(init, disp, hand, oracle_settings(init, disp, open_hand_path),
+                          InferenceParams(fit=KNOWN_FIT)).predict(traj, mesh, "box")
     assert pred.joints.shape == gt_j.shape and pred.vertices.shape == gt_v.shape
     assert pred.global_orient.shape == (61, 3) and pred.hand_pose.shape == (61, 45)
     assert pred.betas.shape == (10,) and pred.transl.shape == (61, 3)
@@ -79,7 +88,7 @@ def test_known_networks_recover_the_hand_at_the_input_rate(open_hand, side):
 
 
 @pytest.mark.parametrize("side", ["right", "left"])
-def test_the_fit_keeps_the_hand_out_of_the_object_on_either_side(open_hand, side):
+def test_the_fit_keeps_the_hand_out_of_the_object_on_either_side(open_hand, open_hand_path, side):
     """The box (off its own origin, so a left hand's mirrored object differs from the
     unmirrored one) cuts 4 mm into the known hand; the penetration term must find it
     where the input puts it, in the input side's world."""
@@ -87,10 +96,12 @@ def test_the_fit_keeps_the_hand_out_of_the_object_on_either_side(open_hand, side
     mesh, rot, trans = cutting_box(gt_v, depth=0.004, seed=1, offset=(0.04, 0.03, -0.02))
     traj = dataclasses.replace(traj, object_transl=trans, object_rot=rot)
     hand = HandModel(open_hand)
+    init, disp = oracle_init_net(local), zero_disp_net(hand)
+    settings = oracle_settings(init, disp, open_hand_path)
     depth = {}
     for weight in (0.0, 30.0):
-        params = InferenceParams(fit=FitParams(penetration=weight))
-        pred = GearsPredictor(oracle_init_net(local), zero_disp_net(hand), hand, params).predict(traj, mesh, "box")
+        params = InferenceParams(fit=dataclasses.replace(KNOWN_FIT, penetration=weight))
+        pred = GearsPredictor(init, disp, hand, settings, params).predict(traj, mesh, "box")
         depth[weight] = max_depth_mm(mesh, rot, trans, pred.vertices)
     assert depth[0.0] > 3.0 and depth[30.0] < 0.5 * depth[0.0], depth
 

@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.data.intercap import (INTERCAP_OBJECTS, ModelRequiredError, chain_rotation,
-                                    intercap_object_mesh, intercap_object_name, intercap_path_ids,
-                                    load_intercap_arrays, pca_to_flat_pose, read_intercap_sequence)
+from pipeline.data.intercap.layout import (INTERCAP_OBJECTS, intercap_object_mesh, intercap_object_name,
+                                           intercap_path_ids)
+from pipeline.data.intercap.res_arrays import load_intercap_arrays
+from pipeline.data.intercap.sequence import read_intercap_sequence
+from pipeline.data.intercap.smplx_hand import ModelRequiredError, chain_rotation, pca_to_flat_pose
 from pipeline.data.records import DataFormatError
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.layer import HandModel

@@ -10,10 +10,9 @@ import torch
 import trimesh
 
 from pipeline.evaluation.metrics import (ObjectGeometry, contact_iou_pct, contact_maps, evaluate_sequence,
-                                         hand_object_metrics, intersection_volume_cm3, mpjpe_mm,
-                                         penetration_depth_mm, to_object_frame)
+                                         hand_object_metrics, intersection_volume_cm3, mpjpe20_mm, mpjpe_mm,
+                                         penetration_depth_mm)
 from pipeline.evaluation.seal import boundary_edges, seal_hand
-from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.layer import HandModel
 
 
@@ -79,6 +78,40 @@ def test_contact_iou_counts_only_frames_with_contact():
     assert per_frame[0] == pytest.approx(100 / 3) and np.isnan(per_frame[1]) and per_frame[2] == 100.0
     assert mean == pytest.approx((100 / 3 + 100) / 2)
     assert np.isnan(contact_iou_pct(pred[1:2], gt[1:2])[0])
+
+
+def test_contact_iou_is_over_the_ground_truth_contact_frames_for_every_prediction():
+    """A prediction touching the object in a frame where the ground truth does not adds no
+    frame to the mean: two predictions of the same ground truth are scored over the same
+    frames (frames 0 and 2 here), whatever they touch."""
+    gt = np.array([[1, 0, 1, 0], [0, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0]], bool)
+    quiet = np.array([[1, 1, 0, 0], [0, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0]], bool)
+    eager = quiet.copy()
+    eager[1] = eager[3] = [0, 1, 1, 1]                 # contact where the ground truth has none
+    misses = np.zeros_like(gt)                         # no contact anywhere: IoU 0 where gt touches
+    scored = {name: contact_iou_pct(pred, gt) for name, pred in
+              (("quiet", quiet), ("eager", eager), ("misses", misses))}
+    for name, (mean, per_frame) in scored.items():
+        np.testing.assert_array_equal(np.isfinite(per_frame), [True, False, True, False], err_msg=name)
+    assert scored["quiet"][0] == scored["eager"][0] == pytest.approx((100 / 3 + 100) / 2)
+    assert scored["misses"][0] == 0.0
+    mean, per_frame = contact_iou_pct(eager, np.zeros_like(gt))   # no ground-truth contact: undefined
+    assert np.isnan(mean) and np.isnan(per_frame).all()
+
+
+def test_mpjpe20_leaves_out_the_wrist():
+    """Only the wrist (an input of the method) wrong: 0 over the 20 predicted joints, and a
+    21st of the wrist's error over all 21."""
+    rng = np.random.default_rng(1)
+    gt = rng.normal(size=(3, 21, 3)) * 0.05
+    pred = gt.copy()
+    pred[:, 0] += [0.0, 0.021, 0.0]                    # 21 mm off at the wrist only
+    mean20, per20 = mpjpe20_mm(pred, gt)
+    assert mean20 == 0.0 and (per20 == 0.0).all()
+    mean21, per21 = mpjpe_mm(pred, gt)
+    np.testing.assert_allclose(per21, 1.0, atol=1e-9)
+    pred[:, 5] += [0.004, 0.0, 0.003]                  # and 5 mm at one finger joint
+    assert mpjpe20_mm(pred, gt)[0] == pytest.approx(5.0 / 20)
 
 
 # --- PD: a sphere pushed into a box -----------------------------------------------------------
@@ -209,15 +242,6 @@ def test_contact_map_is_the_vertices_within_2mm(open_hand):
         np.testing.assert_array_equal(maps, expected)
         found.append((int(inside.sum()), int(expected.sum())))
     assert found[0][0] > 0 and found[2][1] > 0 and found[2][0] == 0 and found[3][1] == 0, found
-
-
-def test_to_object_frame_inverts_the_object_pose():
-    rng = np.random.default_rng(1)
-    rot = axis_angle_to_matrix(rng.normal(size=(3, 3)))
-    t = rng.normal(size=(3, 3))
-    local = rng.normal(size=(3, 5, 3))
-    world = np.einsum("tij,tnj->tni", rot, local) + t[:, None]
-    np.testing.assert_allclose(to_object_frame(world, rot, t), local, atol=1e-12)
 
 
 # --- IV against manifold3d ---------------------------------------------------------------------

@@ -8,9 +8,7 @@ import pytest
 import torch
 import trimesh
 
-from model.fit_mano import (FitInputError, FitWeights, JointModel, ObjectTrack, _VertexSubset, fit_mano, kabsch_rotation,
-                            posed_joints)
-from pipeline.geometry.rotations import axis_angle_to_matrix
+from model.fit_mano import FitInputError, FitWeights, JointModel, ObjectTrack, _VertexSubset, fit_mano, posed_joints
 from pipeline.hand.layer import HandModel
 from tests.penetration_cases import cutting_box, max_depth_mm
 
@@ -43,14 +41,6 @@ def test_a_vertex_subset_is_posed_like_the_hand_model(open_hand):
     expected = hand(orient, pose, betas.expand(5, -1), transl).vertices[:, ids]
     got = _VertexSubset.of(hand, ids).posed(JointModel.from_hand(hand), betas, torch.cat([orient, pose], -1), transl)
     assert torch.allclose(got, expected, atol=1e-12)
-
-
-def test_kabsch_recovers_a_rotation():
-    g = torch.Generator().manual_seed(2)
-    source = torch.randn(6, 3, generator=g, dtype=torch.float64)
-    rot = axis_angle_to_matrix(torch.randn(4, 3, generator=g, dtype=torch.float64))
-    target = (rot @ source.T).transpose(-1, -2)
-    assert torch.allclose(kabsch_rotation(source, target), rot, atol=1e-10)
 
 
 def test_fit_recovers_known_parameters(open_hand):

@@ -12,15 +12,17 @@ import torch
 from model.disp_net import (JointDisplacementNet, parent_frame_offsets, positional_encoding_2d,
                             template_joints)
 from model.init_net import JointInitNet, trajectory_length_mask
+from model.model_inputs import TRAJECTORY_FEATURE, file_sha256
 from model.model_io import ModelFileError, load_model, model_record, save_model
 from model.profiles import disp_net_profile, init_net_profile
 from model.training import start_at_mean_pose
 from model.pointnet import JointPointNet, ObjectEncoder
-from pipeline.data.frames import trajectory_features
+from pipeline.geometry.trajectory_feature import trajectory_features
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.kinematic_tree import CHILD_21, PARENTS_21
 from pipeline.hand.layer import HandModel
 from pipeline.hand.lbs import forward_kinematics
+from tests.oracle_models import oracle_inputs
 
 SMALL_DISP = dict(point_widths=(16, 32, 16), embed_widths=(16, 16), heads=2, blocks=1, ffn=32, dropout=0.0)
 
@@ -127,7 +129,7 @@ def test_init_net_length_scale_is_a_change_of_units():
 
 def test_trajectory_length_mask_matches_the_feature():
     """Scaling the world (wrist path and nearest points) by c scales exactly the masked
-    channels of pipeline.data.frames.trajectory_features."""
+    channels of pipeline.geometry.trajectory_feature.trajectory_features."""
     g = torch.Generator().manual_seed(1)
     pos, near = torch.randn(40, 3, generator=g).numpy(), torch.randn(40, 3, generator=g).numpy()
     rot = axis_angle_to_matrix(torch.randn(40, 3, generator=g)).numpy()
@@ -234,47 +236,58 @@ def test_sensor_off_equals_empty_sensor(template):
     assert not torch.allclose(net(init, sphere, mask).joints, empty, atol=1e-6)
 
 
-def test_model_file_round_trip(template, tmp_path):
+def test_model_file_round_trip(template, tmp_path, open_hand_path):
+    """save -> load gives the network and the record of what it was trained on."""
     net = JointDisplacementNet(template, **{**SMALL_DISP, "use_attention": False}).eval()
-    path = save_model(net, tmp_path / "disp.pt")
-    loaded = load_model(path)
-    assert type(loaded) is JointDisplacementNet and loaded.config == net.config
+    inputs = oracle_inputs(net, open_hand_path, fps=25.0, sample_points=4096, sample_seed=3, sphere_k=40)
+    saved = load_model(save_model(net, tmp_path / "disp.pt", inputs))
+    assert type(saved.net) is JointDisplacementNet and saved.net.config == net.config
+    assert saved.inputs == inputs and saved.path == tmp_path / "disp.pt"
+    assert (saved.inputs.fps, saved.inputs.sphere_radius, saved.inputs.sphere_k) == (25.0, 0.025, 40)
+    assert saved.inputs.length_scale == net.length_scale and saved.inputs.hand_sha256 == file_sha256(open_hand_path)
     init = _twist_free_fk(template, 3, seed=5)[0].reshape(1, 3, 21, 3)
     batch = _sphere_batch(1, 3)
-    assert torch.equal(loaded(init, *batch).joints, net(init, *batch).joints)
+    assert torch.equal(saved.net(init, *batch).joints, net(init, *batch).joints)
     init_net = JointInitNet(**init_net_profile("default")).eval()
-    assert load_model(save_model(init_net, tmp_path / "init.pt")).config == init_net.config
+    init_inputs = oracle_inputs(init_net, open_hand_path, center=(-0.08, -0.01, 0.02), cube_points=96)
+    saved = load_model(save_model(init_net, tmp_path / "init.pt", init_inputs))
+    assert saved.net.config == init_net.config and saved.inputs == init_inputs
+    assert saved.inputs.cube.center == (-0.08, -0.01, 0.02) and saved.inputs.cube.points == 96
+    assert saved.inputs.trajectory_feature == TRAJECTORY_FEATURE and TRAJECTORY_FEATURE["dim"] == 252
 
 
-def test_the_same_weights_give_the_same_file_bytes(template, tmp_path):
-    """The file's bytes depend on the weights alone (not on the temporary name of the atomic
-    write), so DVC sees a retrained but identical model as unchanged."""
+def test_the_same_weights_give_the_same_file_bytes(template, tmp_path, open_hand_path):
+    """The file's bytes depend on the weights and record alone (not on the temporary name of
+    the atomic write), so DVC sees a retrained but identical model as unchanged."""
     net = JointDisplacementNet(template, **SMALL_DISP).eval()
-    a = save_model(net, tmp_path / "a" / "disp.pt").read_bytes()
-    b = save_model(net, tmp_path / "b" / "other_name.pt").read_bytes()
+    inputs = oracle_inputs(net, open_hand_path)
+    a = save_model(net, tmp_path / "a" / "disp.pt", inputs).read_bytes()
+    b = save_model(net, tmp_path / "b" / "other_name.pt", inputs).read_bytes()
     assert a == b
+    assert save_model(net, tmp_path / "k.pt", oracle_inputs(net, open_hand_path, sphere_k=65)).read_bytes() != a
     with torch.no_grad():
         net.out.bias.add_(1e-3)
-    assert save_model(net, tmp_path / "c.pt").read_bytes() != a
+    assert save_model(net, tmp_path / "c.pt", inputs).read_bytes() != a
 
 
-def test_model_file_without_length_scale_is_read_in_metres(template, tmp_path):
-    """A file of the networks before length_scale (config without the key) rebuilds the
-    network it was: lengths in metres (scale 1), not today's default."""
+def test_a_model_file_without_its_training_inputs_is_refused(template, tmp_path, open_hand_path):
+    """Files of the old format (kind, config and weights only) say to retrain."""
     for net in (JointDisplacementNet(template, **SMALL_DISP), JointInitNet(**init_net_profile("default"))):
-        record = model_record(net)
-        del record["config"]["length_scale"]
+        record = model_record(net, oracle_inputs(net, open_hand_path))
+        del record["inputs"]
         torch.save(record, tmp_path / "old.pt")
-        assert load_model(tmp_path / "old.pt").length_scale == 1.0
+        with pytest.raises(ModelFileError, match=r"old\.pt: an old model file .*retrain it"):
+            load_model(tmp_path / "old.pt")
 
 
-def test_model_file_errors(tmp_path):
+def test_model_file_errors(tmp_path, open_hand_path):
     with pytest.raises(ModelFileError, match="not found"):
         load_model(tmp_path / "missing.pt")
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a model")
     with pytest.raises(ModelFileError, match="bad.pt"):
         load_model(bad)
-    torch.save({"kind": "Nope", "config": {}, "state_dict": {}}, tmp_path / "kind.pt")
+    inputs = oracle_inputs(JointInitNet(**init_net_profile("default")), open_hand_path).to_dict()
+    torch.save({"kind": "Nope", "config": {}, "state_dict": {}, "inputs": inputs}, tmp_path / "kind.pt")
     with pytest.raises(ModelFileError, match="unknown model kind"):
         load_model(tmp_path / "kind.pt")

@@ -13,9 +13,10 @@ from torch.utils.data import Dataset
 from model.disp_net import JointDisplacementNet, template_joints
 from model.init_net import JointInitNet
 from model.losses import disp_batch_loss, init_batch_loss
-from model.model_io import load_model
+from model.model_io import load_model, save_model
 from model.train import TrainConfig, seed_everything, train
 from pipeline.hand.layer import HandModel
+from tests.oracle_models import oracle_inputs
 
 TINY_INIT = dict(object_hidden=(16, 32), object_dim=16, hidden=(32, 32), dropout=0.1)
 
@@ -85,7 +86,7 @@ def _read_tsv(path):
         return list(csv.DictReader(fh, delimiter="\t"))
 
 
-def test_resume_after_interruption_is_bit_identical(tmp_path):
+def test_resume_after_interruption_is_bit_identical(tmp_path, open_hand_path):
     config = TrainConfig(epochs=4, batch_size=2, lr=1e-3, t0=2, eta_min=1e-4)
     data, val = WindowSet(6, seed=1), WindowSet(2, seed=2)
     reference = train(_init_net(), data, init_batch_loss, config, tmp_path / "ref", val_dataset=val, progress=False)
@@ -108,7 +109,8 @@ def test_resume_after_interruption_is_bit_identical(tmp_path):
     rows = _read_tsv(tmp_path / "run" / "live" / "plots" / "metrics" / "train" / "loss.tsv")
     assert [int(r["step"]) for r in rows] == [0, 1, 2, 3]
     assert [float(r["loss"]) for r in rows] == [h["train/loss"] for h in reference.history]
-    loaded = load_model(resumed.model_path)
+    # and the model file the caller writes holds them
+    loaded = load_model(save_model(resumed.model, tmp_path / "init.pt", oracle_inputs(resumed.model, open_hand_path))).net
     assert all(torch.equal(a, b) for a, b in zip(_weights(loaded), _weights(reference.model)))
 
 

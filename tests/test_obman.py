@@ -11,9 +11,12 @@ import pytest
 import torch
 import trimesh
 
-from pipeline.data.obman import (OBMAN_FROM_OURS, OURS_FROM_OBMAN, fit_global_pose,
-                                 iter_obman, kabsch, look_at_camera, obman_to_ours_joints,
-                                 ours_to_obman_joints, read_obman_meta, write_obman_meta)
+from pipeline.data.obman.camera import look_at_camera
+from pipeline.data.obman.hand_fit import fit_global_pose
+from pipeline.data.obman.meta_format import (OBMAN_FROM_OURS, OURS_FROM_OBMAN, obman_to_ours_joints,
+                                             ours_to_obman_joints)
+from pipeline.data.obman.meta_reader import iter_obman, read_obman_meta
+from pipeline.data.obman.meta_writer import write_obman_meta
 from pipeline.data.records import DataFormatError, StaticGrasp
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.kinematic_tree import JOINT_NAMES
@@ -92,17 +95,6 @@ def test_fit_global_pose_recovers_known_pose(models, side):
         go_fit, transl_fit = fit_global_pose(model, hp, betas, joints)
         np.testing.assert_allclose(axis_angle_to_matrix(go_fit), axis_angle_to_matrix(go), atol=1e-9)
         np.testing.assert_allclose(transl_fit, transl, atol=1e-9)
-
-
-def test_kabsch_is_a_proper_rotation_even_for_mirrored_points():
-    rng = np.random.default_rng(1)
-    src = rng.normal(size=(10, 3))
-    rot, t = kabsch(src, src * [-1.0, 1.0, 1.0])
-    assert np.linalg.det(rot) == pytest.approx(1.0)
-    r_true = axis_angle_to_matrix(np.array([0.3, -2.0, 1.0]))
-    rot, t = kabsch(src, src @ r_true.T + [1.0, 2.0, 3.0])
-    np.testing.assert_allclose(rot, r_true, atol=1e-12)
-    np.testing.assert_allclose(t, [1.0, 2.0, 3.0], atol=1e-12)
 
 
 def test_camera_looks_at_the_object_from_0p4_to_0p6_m():

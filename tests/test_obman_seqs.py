@@ -7,7 +7,7 @@ import torch
 import trimesh
 
 from pipeline.data.grab import read_grab_sequence
-from pipeline.data.obman import write_obman_meta
+from pipeline.data.obman.meta_writer import write_obman_meta
 from pipeline.data.records import StaticGrasp
 from pipeline.data.synth.obman_seqs import ObmanSeqParams, _Context, _run_grasps, interpolate_sequence, palm_normal
 from pipeline.geometry.rotations import axis_angle_to_matrix

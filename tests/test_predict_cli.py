@@ -1,5 +1,6 @@
-"""`gears predict` end to end with saved known-output models and a primitive mesh, and its
-one-line errors (exit 2)."""
+"""`gears predict` end to end with saved known-output models and a primitive mesh: the sensor
+settings fed are the model files' own, a params file or --hand that disagrees with them is
+refused, and bad inputs give one-line errors (exit 2)."""
 
 from __future__ import annotations
 
@@ -8,12 +9,21 @@ import pytest
 import torch
 import trimesh
 
+from gears.cli import main
+from model.disp_net import JointDisplacementNet
+from model.init_net import JointInitNet
 from model.model_io import save_model
-from pipeline.cli import main
 from pipeline.geometry.rotations import matrix_to_axis_angle
 from pipeline.hand.layer import HandModel
-from tests.oracle_models import oracle_init_net, zero_disp_net
+from pipeline.hand.model_file import write_hand_model
+from tests.oracle_models import oracle_init_net, oracle_inputs, zero_disp_net
 from tests.test_inference import known_hand
+
+# what the saved models record: on purpose none of the params.yaml / dataclass defaults, so a
+# setting fed from anywhere but the model files shows
+CUBE_POINTS, SPHERE_K = 96, 40
+# the fit the known answers assume (see tests.test_inference.KNOWN_FIT)
+KNOWN_FIT = "fit_mano:\n  betas: 0.01\n  penetration: 0.0\n"
 
 
 @pytest.fixture()
@@ -22,8 +32,9 @@ def inputs(tmp_path, open_hand, open_hand_path):
     torch.set_num_threads(1)
     traj, mesh, gt_v, gt_j, local = known_hand(open_hand, "left", frames=61, fps=60.0)
     models = tmp_path / "models"
-    save_model(oracle_init_net(local), models / "init.pt")
-    save_model(zero_disp_net(HandModel(open_hand)), models / "disp.pt")
+    init, disp = oracle_init_net(local), zero_disp_net(HandModel(open_hand))
+    save_model(init, models / "init.pt", oracle_inputs(init, open_hand_path, cube_points=CUBE_POINTS))
+    save_model(disp, models / "disp.pt", oracle_inputs(disp, open_hand_path, sphere_k=SPHERE_K))
     arrays = {"wrist_transl": traj.wrist_pos, "wrist_orient": traj.wrist_orient, "object_transl": traj.object_transl,
               "object_orient": matrix_to_axis_angle(traj.object_rot), "fps": traj.fps}
     np.savez(tmp_path / "traj.npz", **arrays)
@@ -32,24 +43,92 @@ def inputs(tmp_path, open_hand, open_hand_path):
     torch.set_num_threads(threads)
 
 
-def _args(p, out, **over):
+def _args(p, out, params: str | None = "predict:\n  seed: 0\n" + KNOWN_FIT, **over):
+    """The command line; ``params`` (None: none) is written to the --params file."""
     args = {"--trajectory": p["dir"] / "traj.npz", "--object": p["dir"] / "box.stl", "--out": out,
             "--side": "left", "--model": p["models"], "--hand": p["hand"], "--params": p["dir"] / "params.yaml"}
     args.update(over)
-    (p["dir"] / "params.yaml").write_text("predict:\n  seed: 0\n")
+    if params is not None:
+        (p["dir"] / "params.yaml").write_text(params)
     return ["predict"] + [str(x) for kv in args.items() if kv[1] is not None for x in kv]
 
 
+@pytest.fixture()
+def fed(monkeypatch):
+    """The shapes of the cube and sphere inputs the networks are called with."""
+    shapes = {"cube": set(), "sphere": set()}
+    init_forward, disp_forward = JointInitNet.forward, JointDisplacementNet.forward
+
+    def init_spy(self, traj, cube, cube_valid):
+        shapes["cube"].add(tuple(cube.shape[2:]))
+        return init_forward(self, traj, cube, cube_valid)
+
+    def disp_spy(self, init_joints, sphere, sphere_mask):
+        shapes["sphere"].add(tuple(sphere.shape[2:]))
+        return disp_forward(self, init_joints, sphere, sphere_mask)
+
+    monkeypatch.setattr(JointInitNet, "forward", init_spy)
+    monkeypatch.setattr(JointDisplacementNet, "forward", disp_spy)
+    return shapes
+
+
 @pytest.mark.parametrize("project_params", [False, True])
-def test_predict_without_params_reads_the_projects_or_the_defaults(inputs, tmp_path, monkeypatch, project_params):
-    monkeypatch.chdir(tmp_path)                     # no --params: ./params.yaml when there is one
+def test_predict_without_params_feeds_the_models_settings(inputs, tmp_path, monkeypatch, fed, project_params):
+    """No --params: ./params.yaml when there is one, else none at all; either way the
+    networks get the point counts their files record (not the params.yaml or dataclass
+    defaults of 128 / 64)."""
+    monkeypatch.chdir(tmp_path)
     if project_params:
-        (tmp_path / "params.yaml").write_text("predict:\n  seed: 0\n")
+        (tmp_path / "params.yaml").write_text("predict:\n  seed: 0\n" + KNOWN_FIT)
+    assert (tmp_path / "params.yaml").is_file() is project_params
     out = tmp_path / "out"
-    assert main(_args(inputs, out, **{"--params": None})) == 0
+    assert main(_args(inputs, out, params=None, **{"--params": None})) == 0
+    assert fed == {"cube": {(CUBE_POINTS, 6)}, "sphere": {(21, SPHERE_K, 6)}}, fed
     with np.load(out / "hands.npz") as data:
-        err = np.linalg.norm(data["joints"] - inputs["gt_j"], axis=-1) * 1e3
-        assert err.mean() < 0.5, err.mean()
+        # the networks' joints are the known hand's whatever the fit weights
+        np.testing.assert_allclose(data["network_joints"], inputs["gt_j"], atol=5e-5)
+        if project_params:
+            err = np.linalg.norm(data["joints"] - inputs["gt_j"], axis=-1) * 1e3
+            assert err.mean() < 0.5, err.mean()
+
+
+@pytest.mark.parametrize("params, message", [
+    ("sensor:\n  sphere:\n    k: 128\n", f"sensor.sphere.k is 128 but {{models}}/disp.pt was trained with {SPHERE_K}"),
+    ("train_init:\n  cube_points: 128\n",
+     f"train_init.cube_points is 128 but {{models}}/init.pt was trained with {CUBE_POINTS}"),
+    ("frames:\n  fps: 60\n", "frames.fps is 60 but {models}/init.pt was trained with 30"),
+    ("sensor:\n  cube:\n    side: 0.24\n", "sensor.cube.side is 0.24 but {models}/init.pt was trained with 0.18"),
+    ("sensor:\n  cube:\n    center: [-0.12, -0.12, 0.0]\n", "sensor.cube.center is [-0.12, -0.12, 0] but "
+                                                           "{models}/init.pt was trained with ["),
+])
+def test_predict_refuses_params_that_disagree_with_the_models(inputs, capsys, params, message):
+    p = inputs
+    assert main(_args(p, p["dir"] / "out", params=params)) == 2
+    err = capsys.readouterr().err.strip()
+    expected = f"gears: error: {p['dir'] / 'params.yaml'}: " + message.format(models=p["models"])
+    assert err.startswith(expected) and "\n" not in err, err
+    assert not (p["dir"] / "out").exists()
+
+
+def test_predict_accepts_params_that_agree_with_the_models(inputs):
+    p = inputs
+    agree = (f"frames:\n  fps: 30\ntrain_init:\n  cube_points: {CUBE_POINTS}\nsensor:\n  cube:\n    side: 0.18\n"
+             f"    center: null\n  sphere:\n    radius: 0.025\n    k: {SPHERE_K}\n" + KNOWN_FIT)
+    assert main(_args(p, p["dir"] / "out", params=agree)) == 0
+
+
+def test_predict_refuses_another_hand_model(inputs, open_hand, tmp_path, capsys):
+    other = tmp_path / "other_hand.pkl"
+    write_hand_model(open_hand, other)
+    data = other.read_bytes()
+    other.write_bytes(data)                     # the same model: accepted
+    assert main(_args(inputs, tmp_path / "out", **{"--hand": other})) == 0
+    from dataclasses import replace
+
+    write_hand_model(replace(open_hand, v_template=open_hand.v_template * 1.01), other)
+    assert main(_args(inputs, tmp_path / "out2", **{"--hand": other})) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"gears: error: --hand: {other} has sha256 ") and "was trained with a hand model" in err
 
 
 def test_predict_writes_hands_and_meshes(inputs, capsys):

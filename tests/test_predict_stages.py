@@ -1,5 +1,6 @@
 """The predict -> fit_mano -> evaluate stages on tiny caches (one object relabelled as the
-test split) with saved known-output networks."""
+test split, one segment of the other as val) with saved known-output networks whose files
+record the caches' settings."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ import pytest
 import torch
 import yaml
 
+from model.inference_params import FitParams
 from model.model_io import save_model
-from model.inference import FitParams
 from model.predictions import fit_split, mean_train_pose, read_variant_table, read_segment, split_sequences
 from model.scoring import ground_truth_hand, score_split, summary
 from pipeline.data.frames import FrameParams
@@ -20,7 +21,7 @@ from pipeline.data.frames_build import build_frames
 from pipeline.data.sensor_cache import CubeParams, build_cube
 from pipeline.hand.layer import HandModel, load_hand_model
 from pipeline.hand.model_file import read_hand_model
-from tests.oracle_models import oracle_init_net, zero_disp_net
+from tests.oracle_models import oracle_init_net, oracle_inputs, zero_disp_net
 
 TEST_OBJECT = "box_flat"
 
@@ -32,17 +33,21 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
     build_frames({str(tiny_mocap): "mocap"}, open_hand_path, data / "frames", FrameParams(), workers=1)
     seqs = pd.read_parquet(data / "frames" / "sequences.parquet")
     seqs.loc[seqs["object"] == TEST_OBJECT, "split"] = "test"          # a held-out object for the test
+    # and a segment of the other object as val (it stays in that object's partition file)
+    seqs.loc[seqs.index[seqs["object"] != TEST_OBJECT][0], "split"] = "val"
     seqs.to_parquet(data / "frames" / "sequences.parquet", index=False)
     build_cube(data / "frames", data / "cube", CubeParams(center=(-0.08, -0.01, 0.02), n_points=300, sample_points=2048, workers=1))
     hand = HandModel(open_hand)
     local = (zero_disp_net(hand).template_joints.numpy() * 0.95)          # a slightly smaller flat hand
-    save_model(oracle_init_net(local), root / "models" / "init.pt")
-    save_model(zero_disp_net(hand), root / "models" / "disp.pt")
+    init, disp = oracle_init_net(local), zero_disp_net(hand)
+    save_model(init, root / "models" / "init.pt",
+               oracle_inputs(init, open_hand_path, sample_points=2048, center=(-0.08, -0.01, 0.02), cube_points=64))
+    save_model(disp, root / "models" / "disp.pt", oracle_inputs(disp, open_hand_path, sample_points=2048, sphere_k=32))
     params = {"hand": {"model_path": str(open_hand_path)},
               "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
-              "predict": {"splits": ["test"], "cube_points": 64},
+              "predict": {"splits": ["test", "val"]},
               "fit_mano": {"iterations": 2, "workers": 2},
-              "evaluate": {"split": "test", "render_sequences": 1, "render_frames": 1, "workers": 2}}
+              "evaluate": {"splits": ["val", "test"], "render_sequences": 1, "render_frames": 1, "workers": 2}}
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     return root, local
 
@@ -90,8 +95,11 @@ def test_fits_and_baseline(ran, open_hand):
     frames = root / "data" / "frames"
     fits = read_variant_table(root / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])
     seqs = read_variant_table(root / "data" / "predictions" / "test.parquet", "predictions")
-    train = [read_segment(frames, s).hand_pose for _, s in pd.read_parquet(frames / "sequences.parquet").iterrows()
-             if s["split"] == "train"]
+    # the mean pose of the train partition files, read whole (the frames stage writes one split per
+    # file; here the relabelled val segment shares its file with train segments)
+    index = pd.read_parquet(frames / "sequences.parquet")
+    train_files = set(index.loc[index["split"] == "train", "file"])
+    train = [read_segment(frames, s).hand_pose for _, s in index.iterrows() if s["file"] in train_files]
     mean_pose = np.concatenate(train).mean(0)
     for _, seq in split_sequences(frames, "test").iterrows():
         seg = read_segment(frames, seq)
@@ -109,10 +117,17 @@ def test_fits_and_baseline(ran, open_hand):
 def test_eval_json_layout_and_known_values(ran, open_hand):
     root, _ = ran
     frames = root / "data" / "frames"
-    out = json.loads((root / "metrics" / "eval.json").read_text())
-    keys = {"mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct"}
+    out, val = (json.loads((root / "metrics" / name).read_text()) for name in ("eval.json", "eval_val.json"))
+    assert (out["split"], val["split"]) == ("test", "val")      # both held-out splits, one file each
+    assert set(val["per_object"]) == set(split_sequences(frames, "val")["object"])
+    assert val["frames"] == int(split_sequences(frames, "val")["frames"].sum())
+    assert set(val["full"]) == set(out["full"])
+    keys = {"mpjpe_mm", "mpjpe20_mm", "pd_mm", "iv_cm3", "ciou_pct"}
     for variant in ("full", "init_only", "baseline"):
-        assert set(out[variant]) == keys
+        assert set(out[variant]) == keys | {"ciou_frames"}
+        # one C-IoU frame set for every variant: the ground truth's contact frames
+        assert out[variant]["ciou_frames"] == out["ciou_frames"]["count"]
+    assert out["ciou_frames"]["set"] == "ground-truth contact frames" and out["ciou_frames"]["count"] > 0
     assert set(out["per_object"]) == {TEST_OBJECT}
     assert set(out["per_object"][TEST_OBJECT]) == {"full", "init_only", "baseline"}
     assert out["full"] == out["init_only"]              # zero displacement: the same joints, the same fit
@@ -125,8 +140,11 @@ def test_eval_json_layout_and_known_values(ran, open_hand):
     for _, seq in split_sequences(frames, "test").iterrows():
         seg = read_segment(frames, seq)
         _, gt_j = ground_truth_hand(hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose, seg.transl)
-        errs.append(np.linalg.norm(fits.loc[("baseline", seg.name), "joints"].reshape(-1, 21, 3) - gt_j, axis=-1).mean(1))
+        errs.append(np.linalg.norm(fits.loc[("baseline", seg.name), "joints"].reshape(-1, 21, 3) - gt_j, axis=-1))
     assert out["baseline"]["mpjpe_mm"] == pytest.approx(np.concatenate(errs).mean() * 1e3, abs=1e-3)
+    # the baseline's wrist is placed exactly: MPJPE-20 is the 21-joint sum over 20 joints
+    assert out["baseline"]["mpjpe20_mm"] == pytest.approx(np.concatenate(errs)[:, 1:].mean() * 1e3, abs=1e-3)
+    assert out["baseline"]["mpjpe20_mm"] == pytest.approx(out["baseline"]["mpjpe_mm"] * 21 / 20, abs=2e-3)
     assert out["frames"] == sum(len(e) for e in errs)
     assert len(list((root / "plots" / "predict").glob("*.png"))) == 1
 

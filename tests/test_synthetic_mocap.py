@@ -99,7 +99,7 @@ def test_a_sequence_does_not_change_when_others_are_added(dataset, tmp_path, ope
 def test_gears_data_show_and_synth(dataset, tmp_path, open_hand_path):
     from matplotlib.image import imread
 
-    from pipeline.cli import main
+    from gears.cli import main
 
     root, *_ = dataset
     out = tmp_path / "sheet.png"

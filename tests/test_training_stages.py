@@ -19,6 +19,7 @@ from model.dataset import WindowDataset
 from model.disp_net import template_joints
 from model.init_joints import (NoiseModel, add_noise, ar1_noise, calibrate_noise, ground_truth, kfold_groups,
                                predict_segment, residual_moments)
+from model.model_inputs import TRAJECTORY_FEATURE, CubeInputs, file_sha256
 from model.model_io import load_model
 from model.training import DispTrainParams, InitTrainParams, train_disp_net, train_init_net
 from pipeline.data.feature_cache import check_schema, column_array, read_sequences
@@ -114,15 +115,27 @@ def trained(tmp_path_factory, tiny_caches, open_hand_path):
 
 
 def _plain_predictions(root):
-    model = load_model(root / "models/init.pt")
+    model = load_model(root / "models/init.pt").net
     ds = WindowDataset(root / "data/frames", root / "data/cube", ("train", "val"), cube_points=TINY_TRAIN["cube_points"])
     return ds, {s: predict_segment(model, ds, i, 512) for i, s in enumerate(ds.sequences["sequence"])}
 
 
-def test_the_stages_write_models_logs_and_metrics(trained):
+def test_the_stages_write_models_logs_and_metrics(trained, open_hand_path):
     for name in ("init", "disp"):
-        model = load_model(trained / f"models/{name}.pt")
+        model = load_model(trained / f"models/{name}.pt").net
         assert not model.training
+    # the model files record what they were trained on: the caches' settings and the hand
+    params = load_params(trained / "params.yaml")
+    init, disp = (load_model(trained / f"models/{name}.pt").inputs for name in ("init", "disp"))
+    hand = file_sha256(trained / "data/hand/open_hand_right.pkl")
+    assert init.hand_sha256 == disp.hand_sha256 == hand
+    assert init.fps == disp.fps == FrameParams().fps
+    assert (init.sample_points, init.sample_seed) == (disp.sample_points, disp.sample_seed) == (2048, 0)
+    assert init.cube == CubeInputs(0.18, (-0.08, -0.01, 0.02), TINY_TRAIN["cube_points"], 0.2)
+    assert init.trajectory_feature == TRAJECTORY_FEATURE and init.sphere_k is None
+    assert (disp.sphere_radius, disp.sphere_k) == (params["sensor"]["sphere"]["radius"], params["sensor"]["sphere"]["k"])
+    assert disp.cube is None
+    assert (init.length_scale, disp.length_scale) == (0.1, 0.025)
     for stage in ("train_init", "train_disp"):
         summary = json.loads((trained / f"dvclive/{stage}/metrics.json").read_text())
         assert summary["step"] == TINY_TRAIN["epochs"] - 1 and summary["train"]["loss"] > 0
@@ -168,7 +181,7 @@ def test_init_joints_line_up_with_the_frames_and_only_train_gets_noise(trained):
         if splits[name] == "val":
             np.testing.assert_array_equal(joints, plain[name])
     # chunked inference is the same per-frame network
-    model = load_model(trained / "models/init.pt")
+    model = load_model(trained / "models/init.pt").net
     np.testing.assert_allclose(predict_segment(model, ds, 0, 7), plain[ds.sequences["sequence"][0]], atol=1e-6)
 
 
@@ -178,7 +191,7 @@ def test_sphere_points_lie_within_the_radius_of_the_init_joints(trained, open_ha
                        sphere_dir=trained / "data/sphere", with_cube=False)
     stored = _stored_joints(trained / "data/init_joints", trained / "data/frames")
     template = template_joints(HandModel(open_hand))
-    net = load_model(trained / "models/disp.pt")
+    net = load_model(trained / "models/disp.pt").net
     valid_points = 0
     for i, name in enumerate(ds.sequences["sequence"]):
         item = ds.segment_item(i)

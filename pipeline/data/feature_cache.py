@@ -36,6 +36,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.atomic import atomic_path
+from pipeline.errors import UserError
 
 SCHEMA_VERSION = 1
 FRAME_COLUMNS = {
@@ -44,7 +45,7 @@ FRAME_COLUMNS = {
 }
 
 
-class CacheError(ValueError):
+class CacheError(UserError, ValueError):
     """A cache file is missing, of another schema version, or inconsistent (names the file)."""
 
 

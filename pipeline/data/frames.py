@@ -14,7 +14,7 @@ Steps (the published preprocessing, DESIGN "Facts from the published GEARS code"
    hands resting near the object would become training data;
 5. per frame: wrist frame (position = joint 0, rotation = MANO global orientation), object
    pose, joints in the wrist's canonical frame ``R_w.T (j - w)``, and the 252-value
-   trajectory feature (:func:`trajectory_features`).
+   trajectory feature (:func:`pipeline.geometry.trajectory_feature.trajectory_features`).
 """
 
 from __future__ import annotations
@@ -24,25 +24,20 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 import torch
-import trimesh
 
 from pipeline.data.grab import LEFT_HAND_IDS, RIGHT_HAND_IDS
 from pipeline.data.records import DataFormatError, SequenceRecord
 from pipeline.data.splits import object_split
-from pipeline.geometry.rotations import (axis_angle_to_matrix, matrix_to_axis_angle, matrix_to_quaternion,
-                                         matrix_to_rotation_6d, mirror_axis_angle, mirror_matrix,
-                                         quaternion_slerp, quaternion_to_matrix)
-from pipeline.geometry.sensors import MIRROR, to_object_frame
+from pipeline.geometry.mirror import MIRROR
+from pipeline.geometry.object_field import ObjectField
+from pipeline.geometry.resample import lerp_frames, resample_weights, slerp_axis_angle, slerp_matrices
+from pipeline.geometry.rotations import axis_angle_to_matrix, mirror_axis_angle, mirror_matrix
+from pipeline.geometry.trajectory_feature import nearest_object_points, trajectory_features
 from pipeline.hand.joints import JointModel, posed_joints
 from pipeline.hand.layer import model_with_template
 from pipeline.hand.lbs import blend_shapes
 from pipeline.hand.model_file import HandModelData
-
-TRAJ_OFFSETS = np.arange(-30, 31, 3)   # frames at 30 fps: 10 past, current, 10 future (±1 s at 10 Hz)
-TRAJ_DIM = len(TRAJ_OFFSETS) * 12       # 252
-
 
 @dataclass(frozen=True)
 class FrameParams:
@@ -51,41 +46,6 @@ class FrameParams:
     min_frames: int = 30
     require_contact: bool = True
     sides: tuple[str, ...] = ("right", "left")
-
-
-def resample_weights(n_in: int, fps_in: float, fps_out: float, n_out: int | None = None
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Where output frames at times k/fps_out fall among n_in input frames at fps_in.
-
-    n_out: output frames (default: those within the input's duration; later ones are held at
-    the last input frame). Returns lo, hi (n_out,) int input frames, s (n_out,) in [0, 1]
-    (output = x[lo] + s (x[hi] - x[lo])) and nearest (n_out,) int, the nearest input frame.
-    """
-    if n_out is None:
-        n_out = int(np.floor((n_in - 1) * fps_out / fps_in + 1e-9)) + 1
-    pos = np.arange(n_out) * fps_in / fps_out
-    lo = np.minimum(np.floor(pos + 1e-9).astype(int), n_in - 1)
-    hi = np.minimum(lo + 1, n_in - 1)
-    s = np.clip(pos - lo, 0.0, 1.0)
-    s[np.abs(s) < 1e-9] = 0.0
-    return lo, hi, s, np.minimum(np.rint(pos).astype(int), n_in - 1)
-
-
-def lerp_frames(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """x (T,...) linearly interpolated at (lo, hi, s) of :func:`resample_weights`."""
-    return x[lo] + (x[hi] - x[lo]) * s.reshape((-1,) + (1,) * (x.ndim - 1))
-
-
-def slerp_matrices(mats: np.ndarray, lo: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Rotations (T,...,3,3) interpolated by SLERP at (lo, hi, s) -> (len(lo),...,3,3) float64."""
-    q = matrix_to_quaternion(torch.as_tensor(mats, dtype=torch.float64))
-    w = torch.as_tensor(s, dtype=torch.float64).reshape((-1,) + (1,) * (q.dim() - 2))
-    return quaternion_to_matrix(quaternion_slerp(q[lo], q[hi], w)).numpy()
-
-
-def slerp_axis_angle(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Axis-angle rotations (T,...,3) interpolated by SLERP -> (len(lo),...,3) float64."""
-    return matrix_to_axis_angle(slerp_matrices(axis_angle_to_matrix(x.astype(np.float64)), lo, hi, s))
 
 
 def resample_record(record: SequenceRecord, fps: float) -> SequenceRecord:
@@ -159,23 +119,6 @@ def hand_joints(model_data: HandModelData, record: SequenceRecord) -> np.ndarray
         return posed_joints(model, betas, full_pose, torch.as_tensor(record.transl)).numpy().reshape(t, 21, 3)
 
 
-def trajectory_features(wrist_pos: np.ndarray, wrist_rot: np.ndarray, nearest_point: np.ndarray) -> np.ndarray:
-    """The 252-value trajectory feature of each frame of one segment.
-
-    wrist_pos (T,3), wrist_rot (T,3,3) world; nearest_point (T,3): the object surface point
-    nearest each frame's wrist, world. For frame i and each j = clamp(i + o, 0, T-1),
-    o in -30..30 step 3: [R_i^T (n_j - w_j), R_i^T (w_j - w_i), 6-D of R_i^T R_j (first two
-    rows)], concatenated over the 21 j in order -> (T,252) float32. Metres.
-    """
-    t = len(wrist_pos)
-    j = np.clip(np.arange(t)[:, None] + TRAJ_OFFSETS[None, :], 0, t - 1)        # (T,21)
-    rt = np.swapaxes(wrist_rot, -1, -2)[:, None]                                # (T,1,3,3)
-    disp = (rt @ (nearest_point[j] - wrist_pos[j])[..., None])[..., 0]
-    rel = (rt @ (wrist_pos[j] - wrist_pos[:, None])[..., None])[..., 0]
-    rot6 = matrix_to_rotation_6d(rt @ wrist_rot[j])
-    return np.concatenate([disp, rel, rot6], -1).reshape(t, TRAJ_DIM).astype(np.float32)
-
-
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     padded = np.concatenate([[False], mask, [False]])
     edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
@@ -239,41 +182,11 @@ class Segment:
         return len(self.wrist_pos)
 
 
-class SurfaceQuery:
-    """Exact closest points on a mesh (open3d RaycastingScene), in the mesh's frame;
-    ``mirrored=True`` answers for the mesh mirrored by x -> -x."""
-
-    def __init__(self, mesh: trimesh.Trimesh) -> None:
-        if len(mesh.faces) == 0:
-            raise DataFormatError("object mesh has no faces")
-        self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-                                  o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
-
-    def closest(self, points: np.ndarray, mirrored: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """points (Q,3) -> closest surface points (Q,3) float64 and distances (Q,)."""
-        q = points * MIRROR if mirrored else points
-        res = self._scene.compute_closest_points(o3d.core.Tensor(np.asarray(q, np.float32)))
-        c = res["points"].numpy().astype(np.float64)
-        c = c * MIRROR if mirrored else c
-        return c, np.linalg.norm(c - points, axis=1)
-
-
-def nearest_object_points(surface: SurfaceQuery, wrist_pos: np.ndarray, object_rot: np.ndarray,
-                          object_transl: np.ndarray, mirrored: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """The object surface point nearest each frame's wrist, world (T,3), and its distance (T,) m.
-
-    wrist_pos (T,3) world; object_rot (T,3,3), object_transl (T,3): object pose (of the mesh
-    mirrored by x -> -x when ``mirrored``)."""
-    nearest_obj, dist = surface.closest(to_object_frame(wrist_pos, object_rot, object_transl), mirrored=mirrored)
-    return np.einsum("tij,tj->ti", object_rot, nearest_obj) + object_transl, dist
-
-
-def canonical_segments(record: SequenceRecord, model_data: HandModelData, surface: SurfaceQuery,
+def canonical_segments(record: SequenceRecord, model_data: HandModelData, surface: ObjectField,
                        params: FrameParams) -> list[Segment]:
     """The interaction segments of one record (any side, any frame rate).
 
-    surface: closest-point queries on the object's mesh in its own (unmirrored) frame.
+    surface: the object's mesh in its own (unmirrored) frame, for closest points.
     """
     side = record.side
     if params.require_contact and record.contact is not None:

@@ -3,7 +3,7 @@
 A root is a GRAB-layout tree (``grab/s*/*.npz`` + ``tools/``: the user's GRAB, the
 synthetic MoCap, or the synthesized ObMan sequences), read through
 :func:`pipeline.data.grab.read_grab_sequence`, or an InterCap tree (``Res/`` + ``objs/``),
-read through :func:`pipeline.data.intercap.read_intercap_sequence` (which needs SMPL-X).
+read through :func:`pipeline.data.intercap.sequence.read_intercap_sequence` (which needs SMPL-X).
 Each file is read once per requested hand.
 """
 
@@ -18,14 +18,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import write_frames
-from pipeline.data.frames import FrameParams, SurfaceQuery, canonical_segments
+from pipeline.data.frames import FrameParams, canonical_segments
 from pipeline.data.grab import read_grab_sequence
-from pipeline.data.intercap import read_intercap_sequence
+from pipeline.data.intercap.sequence import read_intercap_sequence
+from pipeline.data.mesh_file import read_mesh
 from pipeline.data.records import DataFormatError
+from pipeline.geometry.object_field import ObjectField
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import map_jobs
 from pipeline.safe_pickle import UnsafePickleError
@@ -80,7 +81,7 @@ def _segments_of_file(ctx: _Context, job: tuple[Path, str, str]) -> list:
         try:
             record = _read(ctx, path, layout, side)
             if surface is None:
-                surface = SurfaceQuery(trimesh.load(record.object_mesh, process=False, force="mesh"))
+                surface = ObjectField(read_mesh(record.object_mesh))
             out += [(dataclasses.replace(seg, origin=origin), str(record.object_mesh))
                     for seg in canonical_segments(record, model_data, surface, ctx.params)]
         except (DataFormatError, UnsafePickleError) as exc:
@@ -105,7 +106,7 @@ def _sides_in_file(path: Path, sides: tuple[str, ...]) -> tuple[str, ...]:
 
 def _mesh_digest(path: Path) -> str:
     """Digest of a mesh's content (vertices and faces as loaded), not of its file's bytes."""
-    mesh = trimesh.load(path, process=False, force="mesh")
+    mesh = read_mesh(path)
     h = hashlib.sha256(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
     h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
     return h.hexdigest()

@@ -18,11 +18,11 @@ import pandas as pd
 import trimesh
 
 from pipeline.atomic import atomic_path
+from pipeline.data.mesh_file import MESH_SUFFIXES, read_mesh
 from pipeline.data.splits import object_split
 
 log = logging.getLogger(__name__)
 
-MESH_SUFFIXES = (".ply", ".obj", ".stl")
 # myosuite ships some GRAB objects twice under another name (byte-identical files); keep
 # GRAB's name. Its 'stamp' is the doorknob mesh, so GRAB's stamp is not available.
 MYOSUITE_ALIASES = {"coffeemug": "mug", "rubberduck": "duck", "wristwatch": "watch",
@@ -64,7 +64,7 @@ def grab_objects(names: list[str] | None = None) -> list[ObjectMesh]:
         stl = sub / f"{name}.stl"
         if not stl.is_file() or (names is not None and name not in names):
             continue
-        out.append(ObjectMesh(name, "grab-myosuite", load_mesh(stl)))
+        out.append(ObjectMesh(name, "grab-myosuite", read_mesh(stl, process=True)))
     return out
 
 
@@ -99,21 +99,7 @@ def folder_objects(folder: str | Path) -> list[ObjectMesh]:
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
     if not files:
         raise FileNotFoundError(f"{folder}: no .ply/.obj/.stl meshes in it")
-    return [ObjectMesh(p.stem, "user", load_mesh(p)) for p in files]
-
-
-def load_mesh(path: str | Path) -> trimesh.Trimesh:
-    """Load one mesh file as a single Trimesh (scenes are merged); clear error if unusable."""
-    path = Path(path)
-    try:
-        loaded = trimesh.load(path, force="mesh")
-    except Exception as exc:
-        raise ValueError(f"{path}: cannot read mesh ({exc})") from None
-    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise ValueError(f"{path}: no triangles in mesh")
-    if not np.isfinite(loaded.vertices).all():
-        raise ValueError(f"{path}: mesh has NaN or infinite vertices")
-    return loaded
+    return [ObjectMesh(p.stem, "user", read_mesh(p, process=True)) for p in files]
 
 
 def prepare_object(obj: ObjectMesh) -> tuple[ObjectMesh, bool]:
@@ -192,7 +178,7 @@ def read_object_mesh(library_dir: str | Path, name: str) -> trimesh.Trimesh:
     row = index[index["name"] == name]
     if row.empty:
         raise KeyError(f"{library_dir}: no object named {name!r}")
-    return trimesh.load(Path(library_dir) / row.iloc[0]["mesh"], process=False, force="mesh")
+    return read_mesh(Path(library_dir) / row.iloc[0]["mesh"])
 
 
 @dataclass
@@ -220,6 +206,6 @@ def read_library_object(library_dir: str | Path, name: str) -> LibraryObject:
     mesh_path = library_dir / row["mesh"]
     samples = pd.read_parquet(library_dir / "samples.parquet", filters=[("object", "==", name)])
     return LibraryObject(name, str(row["split"]), bool(row["watertight"]), mesh_path,
-                         trimesh.load(mesh_path, process=False, force="mesh"),
+                         read_mesh(mesh_path),
                          samples[["x", "y", "z"]].to_numpy(np.float64),
                          samples[["nx", "ny", "nz"]].to_numpy(np.float64))

@@ -15,8 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.errors import UserError
 
-class DataFormatError(ValueError):
+
+class DataFormatError(UserError, ValueError):
     """A dataset file is malformed: the message names the file and the problem."""
 
 

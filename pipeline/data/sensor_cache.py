@@ -29,8 +29,10 @@ from pipeline.data.feature_cache import (CacheError, check_schema, column_array,
                                          read_init_joints, read_object_samples, read_row_group, read_sequences,
                                          write_object_samples, write_row_groups)
 from pipeline.data.frames import sequence_seed
+from pipeline.data.mesh_file import read_mesh
 from pipeline.data.objects import surface_sample
-from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor, to_object_frame
+from pipeline.geometry.object_frame import to_object_frame
+from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor
 from pipeline.hand.ik import analytic_ik
 from pipeline.parallel import map_jobs
 
@@ -73,7 +75,7 @@ def object_samples(frames_dir: Path, names: list[str], count: int, seed: int) ->
         path = frames_dir / "objects" / f"{name}.ply"
         if not path.is_file():
             raise FileNotFoundError(f"{path}: object mesh not found (rerun the frames stage)")
-        p, n = sample_object(trimesh.load(path, process=False, force="mesh"), name, count, seed)
+        p, n = sample_object(read_mesh(path), name, count, seed)
         out[name] = (p.astype(np.float64), n.astype(np.float64))
     return out
 

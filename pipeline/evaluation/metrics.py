@@ -2,7 +2,9 @@
 
 Definitions (DESIGN.md "Metrics"):
 
-- MPJPE (mm): mean Euclidean error over the 21 joints and all frames.
+- MPJPE (mm): mean Euclidean error over the 21 joints and all frames; MPJPE-20 (mm) the same
+  over the 20 predicted joints (joint 0, the wrist, is an input of the method and scores 0 by
+  construction).
 - PD (mm): per frame the largest depth of the hand's vertices inside the object (0 if none);
   mean over frames.
 - IV (cm^3): voxels of a lattice at ``pitch`` (object frame, centres at ``(k + 1/2) pitch``)
@@ -12,10 +14,13 @@ Definitions (DESIGN.md "Metrics"):
 - Contact map: object vertex in contact when it lies inside the sealed hand or within
   ``threshold`` (2 mm) of the hand's surface (a penetrating hand touches the object where
   it penetrates, so inside counts). C-IoU (%): IoU of predicted vs ground-truth maps, mean
-  over the frames where either map has a contact (NaN when there is none).
+  over the frames where the GROUND-TRUTH map has a contact (NaN when there is none): one
+  frame set for every prediction of the same ground truth, so variants compare like with
+  like (a prediction touching the object where the ground truth does not is penalized only
+  in the frames the ground truth touches it).
 
 All hand arrays are in the **object's frame** unless a function says otherwise
-(:func:`to_object_frame`); metres in, the unit named by the function out. Every metric
+(:func:`pipeline.geometry.object_frame.to_object_frame`); metres in, the unit named by the function out. Every metric
 returns ``(mean, per_frame)``.
 """
 
@@ -34,16 +39,12 @@ from pipeline.evaluation.collision import mesh_collision_object, meshes_collide
 from pipeline.evaluation.inside import points_inside_mesh
 from pipeline.evaluation.seal import seal_hand
 from pipeline.geometry.object_field import ObjectField
+from pipeline.geometry.object_frame import to_object_frame
 
 CONTACT_THRESHOLD = 0.002
+CIOU_FRAME_SET = "ground-truth contact frames"  # the frames every C-IoU mean is over (see contact_iou_pct)
 IV_PITCH = 0.005
 FIELD_REACH = 0.03  # m: beyond this from the object's box, the box distance is bound enough
-
-
-def to_object_frame(points: np.ndarray, rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
-    """World points (T,N,3) -> the object's frame, given its poses R_t (T,3,3), t_t (T,3)
-    (object vertices at frame t are ``R_t v + t_t``): ``R_t^T (p - t_t)``. Metres."""
-    return (points - translations[:, None]) @ rotations
 
 
 def mpjpe_mm(pred_joints: np.ndarray, gt_joints: np.ndarray) -> tuple[float, np.ndarray]:
@@ -52,20 +53,29 @@ def mpjpe_mm(pred_joints: np.ndarray, gt_joints: np.ndarray) -> tuple[float, np.
     return float(per_frame.mean()), per_frame
 
 
+def mpjpe20_mm(pred_joints: np.ndarray, gt_joints: np.ndarray) -> tuple[float, np.ndarray]:
+    """MPJPE over the 20 predicted joints: (T,21,3), (T,21,3) metres, joint 0 (the wrist, an
+    input) left out -> (mean mm, per frame (T,) mm)."""
+    return mpjpe_mm(pred_joints[:, 1:], gt_joints[:, 1:])
+
+
 def contact_iou_pct(pred_maps: np.ndarray, gt_maps: np.ndarray) -> tuple[float, np.ndarray]:
-    """C-IoU of contact maps (T,N) bool -> (mean %, per frame (T,) %, NaN where neither map
-    has a contact); the mean is over the frames with a contact (NaN if there are none)."""
+    """C-IoU of contact maps (T,N) bool -> (mean %, per frame (T,) %, NaN where the
+    ground-truth map has no contact); the mean is over the ground-truth contact frames (NaN
+    if there are none), the same frames for every prediction."""
     union = (pred_maps | gt_maps).sum(1)
     inter = (pred_maps & gt_maps).sum(1)
     per_frame = np.full(len(union), np.nan)
-    has = union > 0
+    has = gt_maps.any(1)
     per_frame[has] = 100.0 * inter[has] / union[has]
     return (float(per_frame[has].mean()) if has.any() else float("nan")), per_frame
 
 
 @dataclass
 class ObjectGeometry:
-    """One object mesh prepared once for the metrics (its own frame, metres).
+    """One object mesh prepared once for the metrics (its own frame, metres): its
+    :class:`ObjectField` plus what only PD, IV and the contact maps need (FCL BVH, connected
+    components, voxel occupancies).
 
     ``field`` answers exact signed distances and, from a grid at ``grid_pitch``, fast ones
     that are off by at most ``grid_error = sqrt(3) grid_pitch`` (trilinear interpolation of
@@ -329,9 +339,11 @@ def evaluate_sequence(pred_vertices: np.ndarray, gt_vertices: np.ndarray, pred_j
     pred/gt_vertices (T,V,3), pred/gt_joints (T,21,3) metres, world frame; hand_faces
     (F,3); object_mesh in its own frame (or prepared); object_rotations (T,3,3) and
     object_translations (T,3): object vertices at frame t are ``R_t v + t_t``; iv_pitch (m).
-    PD and IV are the prediction's. Returns ``mpjpe_mm``, ``pd_mm``, ``iv_cm3``,
-    ``ciou_pct`` (floats) and ``<metric>_per_frame`` arrays (T,) beside them, plus
-    ``collides_per_frame`` (T,) bool.
+    PD and IV are the prediction's. Returns ``mpjpe_mm`` (21 joints), ``mpjpe20_mm`` (the
+    20 predicted: the wrist left out), ``pd_mm``, ``iv_cm3``, ``ciou_pct`` (floats; C-IoU
+    over the ground-truth contact frames) and ``<metric>_per_frame`` arrays (T,) beside
+    them, plus ``ciou_frames`` (int: how many ground-truth contact frames the C-IoU is
+    over) and ``collides_per_frame`` (T,) bool.
     """
     obj = object_mesh if isinstance(object_mesh, ObjectGeometry) else ObjectGeometry.from_mesh(object_mesh)
     pred_local = to_object_frame(pred_vertices, object_rotations, object_translations)
@@ -339,9 +351,11 @@ def evaluate_sequence(pred_vertices: np.ndarray, gt_vertices: np.ndarray, pred_j
     pred = hand_object_metrics(obj, pred_local, hand_faces, contacts=True, iv_pitch=iv_pitch)
     gt_maps = contact_maps(obj, gt_local, hand_faces)
     mpjpe, mpjpe_frames = mpjpe_mm(pred_joints, gt_joints)
+    mpjpe20, mpjpe20_frames = mpjpe20_mm(pred_joints, gt_joints)
     ciou, ciou_frames = contact_iou_pct(pred.contacts, gt_maps)
-    return {"mpjpe_mm": mpjpe, "pd_mm": float(pred.pd_mm.mean()), "iv_cm3": float(pred.iv_cm3.mean()),
-            "ciou_pct": ciou, "frames": int(len(pred_vertices)),
-            "mpjpe_mm_per_frame": mpjpe_frames, "pd_mm_per_frame": pred.pd_mm,
+    return {"mpjpe_mm": mpjpe, "mpjpe20_mm": mpjpe20, "pd_mm": float(pred.pd_mm.mean()),
+            "iv_cm3": float(pred.iv_cm3.mean()), "ciou_pct": ciou, "frames": int(len(pred_vertices)),
+            "ciou_frames": int(gt_maps.any(1).sum()),
+            "mpjpe_mm_per_frame": mpjpe_frames, "mpjpe20_mm_per_frame": mpjpe20_frames, "pd_mm_per_frame": pred.pd_mm,
             "iv_cm3_per_frame": pred.iv_cm3, "ciou_pct_per_frame": ciou_frames,
             "collides_per_frame": pred.collides}

@@ -15,18 +15,25 @@ import open3d as o3d
 import trimesh
 from scipy.ndimage import map_coordinates
 
+from pipeline.geometry.mirror import MIRROR
+
 
 class ObjectField:
-    """Distance queries against one object mesh in its own frame (metres).
+    """Exact queries against one object's triangle mesh in its own frame (metres): closest
+    surface points, signed distance, inside -- the one wrapper of a mesh for distances
+    (:class:`pipeline.geometry.sensors.ObjectPoints` queries a point *sample* instead).
 
     ``signed_distance`` is exact (about 2 us a point). With ``grid_pitch`` set, a signed
     distance grid over the object's bounds plus ``grid_margin`` is sampled once and
     ``fast_signed_distance`` interpolates it trilinearly (exact on flat regions, ~0.1 mm
     off on curved ones at 2.5 mm pitch; beyond the grid it adds the distance to the grid).
+    ``mirrored()`` answers for the mesh mirrored by x -> -x, sharing the scene.
     """
 
     def __init__(self, mesh: trimesh.Trimesh, watertight: bool | None = None,
                  grid_pitch: float | None = None, grid_margin: float = 0.04) -> None:
+        if len(mesh.faces) == 0:
+            raise ValueError("object mesh has no faces")
         self.watertight = bool(mesh.is_watertight) if watertight is None else watertight
         self._scene = o3d.t.geometry.RaycastingScene()
         legacy = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.asarray(mesh.vertices, np.float64)),
@@ -51,7 +58,14 @@ class ObjectField:
         return twin
 
     def _frame(self, points: np.ndarray) -> np.ndarray:
-        return points * np.array([-1.0, 1.0, 1.0]) if self._mirror else points
+        return points * MIRROR if self._mirror else points
+
+    def closest_points(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """points (Q,3) -> the closest surface points (Q,3) float64 and their distances (Q,) m
+        (queried in float32, as the scene stores the mesh)."""
+        res = self._scene.compute_closest_points(o3d.core.Tensor(np.asarray(self._frame(points), np.float32)))
+        closest = self._frame(res["points"].numpy().astype(np.float64))
+        return closest, np.linalg.norm(closest - points, axis=1)
 
     def fast_signed_distance(self, points: np.ndarray) -> np.ndarray:
         """Like :meth:`signed_distance`, from the precomputed grid when there is one."""

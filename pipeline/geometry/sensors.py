@@ -25,13 +25,16 @@ from dataclasses import dataclass
 import numpy as np
 import open3d.core as o3c
 
-MIRROR = np.array([-1.0, 1.0, 1.0])
+from pipeline.geometry.mirror import MIRROR
+from pipeline.geometry.object_frame import to_object_frame
 
 
 class ObjectPoints:
     """An object's dense surface sample (N,3) with unit normals (N,3), in its own frame,
-    indexed for radius and nearest-point queries. ``mirrored()`` gives the sample of the
-    object mirrored by x -> -x (the same index order)."""
+    indexed (KD-tree) for radius and nearest-point queries: what the two sensors read, by
+    index into the sample (:class:`pipeline.geometry.object_field.ObjectField` answers exact
+    queries on the mesh itself). ``mirrored()`` gives the sample of the object mirrored by
+    x -> -x (the same index order)."""
 
     def __init__(self, points: np.ndarray, normals: np.ndarray) -> None:
         points = np.asarray(points, dtype=np.float64)
@@ -77,15 +80,6 @@ class ObjectPoints:
         splits = splits.numpy().astype(np.int64)
         owner = np.repeat(np.arange(len(q)), np.diff(splits))
         return idx.numpy().astype(np.int64), owner
-
-
-def to_object_frame(x: np.ndarray, object_rot: np.ndarray, object_transl: np.ndarray) -> np.ndarray:
-    """World points x (T,...,3) -> object coordinates ``R_o.T (x - t_o)``; object_rot (T,3,3),
-    object_transl (T,3)."""
-    shape = x.shape
-    flat = x.reshape(shape[0], -1, 3)
-    local = np.einsum("tji,tpj->tpi", object_rot, flat - object_transl[:, None])
-    return local.reshape(shape)
 
 
 @dataclass(frozen=True)

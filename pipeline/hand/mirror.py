@@ -12,15 +12,15 @@ import dataclasses
 
 import numpy as np
 
+from pipeline.geometry.mirror import MIRROR
 from pipeline.hand.model_file import HandModelData
 
-_POINT_SIGN = np.array([-1.0, 1.0, 1.0])
 _AXIS_ANGLE_SIGN = np.array([1.0, -1.0, -1.0])
 
 
 def mirror_hand_model(data: HandModelData) -> HandModelData:
     """Right-hand model -> left-hand model (or back: mirroring is an involution)."""
-    s = _POINT_SIGN
+    s = MIRROR
     # pose feature entry (R - I)[r, c] of M R M picks up the sign s_r * s_c
     feature_sign = np.tile(np.outer(s, s).ravel(), data.posedirs.shape[-1] // 9)
     aa_sign = np.tile(_AXIS_ANGLE_SIGN, 15)

@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse
 
 from pipeline.atomic import atomic_write_bytes
+from pipeline.errors import UserError
 from pipeline.hand.kinematic_tree import NUM_MANO_JOINTS, PARENTS_16, SMPLX_TIP_VERTEX_IDS
 from pipeline.safe_pickle import evaluate_chumpy, load_npz, load_pickle
 
@@ -24,7 +25,7 @@ REQUIRED_KEYS = ("v_template", "f", "shapedirs", "J_regressor", "weights", "kint
 TIP_KEYS = ("tip_vertex_ids", "fingertip_vertex_ids", "tips")
 
 
-class HandModelFileError(ValueError):
+class HandModelFileError(UserError, ValueError):
     """A hand model file is missing a key, has a wrong shape, or cannot be read."""
 
 

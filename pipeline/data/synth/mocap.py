@@ -30,6 +30,7 @@ from pipeline.geometry.object_field import ObjectField
 from pipeline.hand.layer import HandModel
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import map_jobs
+from pipeline.params import ParamsError
 
 log = logging.getLogger(__name__)
 
@@ -202,7 +203,7 @@ def synthesize_mocap(library: str | Path, hand_model_path: str | Path, out_root:
     if params.objects is not None:
         missing = sorted(set(params.objects) - set(names))
         if missing:
-            raise SystemExit(f"{library}: objects not in the library: {', '.join(missing)}")
+            raise ParamsError(f"params.yaml: raw_mocap.objects not in the library {library}: {', '.join(missing)}")
         names = [n for n in names if n in params.objects]
     subjects = make_subjects(params.subjects, params.seed)
     specs = plan_sequences(names, params)

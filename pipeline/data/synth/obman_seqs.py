@@ -26,7 +26,8 @@ from scipy.spatial import cKDTree
 from pipeline.atomic import atomic_path
 from pipeline.data.grab import (grab_hand_entry, grab_object_entry, hand_part_id, iter_grab, read_grab_sequence,
                                 write_npz_deterministic)
-from pipeline.data.obman import read_obman_meta
+from pipeline.data.mesh_file import read_mesh
+from pipeline.data.obman.meta_reader import read_obman_meta
 from pipeline.data.splits import object_split
 from pipeline.evaluation.metrics import ObjectGeometry, hand_object_metrics
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, slerp_axis_angle
@@ -34,6 +35,7 @@ from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
 from pipeline.hand.rigid import apply_rigid
 from pipeline.parallel import map_jobs
+from pipeline.params import ParamsError
 
 SEQ_FPS = 30.0
 
@@ -143,7 +145,7 @@ def _run_grasps(ctx: _Context, files: list[tuple[int, str]]) -> list[dict]:
         target_orient, target_transl = apply_rigid(rec.global_orient[0], rec.transl[0], root, rot_o.T, -rot_o.T @ t_o)
         key = f"{rec.object_name}@{scale:.6g}"
         if key not in objects:
-            mesh = trimesh.load(rec.object_mesh, process=False, force="mesh")
+            mesh = read_mesh(rec.object_mesh)
             mesh = trimesh.Trimesh(np.asarray(mesh.vertices) * scale, mesh.faces, process=False)
             objects[key] = (mesh, ObjectGeometry.from_mesh(mesh))
         mesh, geom = objects[key]
@@ -209,7 +211,7 @@ def synthesize_obman_sequences(hand_model_path: str | Path, mocap_root: str | Pa
                                params: ObmanSeqParams) -> tuple[pd.DataFrame, float]:
     """Write every kept sequence under ``out_root``; returns (one row per grasp, wrist travel m/frame)."""
     if params.source not in ("synthetic", "obman"):
-        raise SystemExit(f"params.yaml: obman_seqs.source must be synthetic or obman, got {params.source!r}")
+        raise ParamsError(f"params.yaml: obman_seqs.source must be synthetic or obman, got {params.source!r}")
     meta_dir = Path(params.root) / params.split / "meta"
     files = sorted(meta_dir.glob("*.pkl"))
     if not files:

@@ -20,6 +20,7 @@ from scipy.spatial import cKDTree
 from pipeline.data.grab import GRAB_FPS, hand_part_id
 from pipeline.data.synth.grasps import GraspSynthesizer
 from pipeline.geometry.object_field import ObjectField
+from pipeline.geometry.object_frame import to_object_frame
 from pipeline.geometry.rotations import (axis_angle_to_matrix, matrix_to_axis_angle, mirror_axis_angle,
                                          mirror_points, slerp_axis_angle)
 from pipeline.hand.layer import HandModel
@@ -99,11 +100,6 @@ class HandPoser:
                                betas=self.betas.expand(b, -1), transl=torch.as_tensor(transl[sl], dtype=dtype))
             out.append(o.vertices.double().numpy())
         return np.concatenate(out)
-
-
-def _to_object_frame(points: np.ndarray, rot: np.ndarray, transl: np.ndarray) -> np.ndarray:
-    """World points (T,V,3) -> object frame given object poses (T,3,3), (T,3)."""
-    return (points - transl[:, None]) @ rot  # row vectors: (p - t) R = (R^T (p - t))^T
 
 
 def resting_pose(mesh: trimesh.Trimesh, yaw: float, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -211,7 +207,7 @@ def _timeline(poser, mesh, field, g_orient, g_transl, g_pose, o_pose, normal, re
     n = len(obj_t)
     free = np.r_[0:n_app, n_app + n_hold:n]
     verts = poser.vertices(hand["global_orient"][free], hand["fullpose"][free], hand["transl"][free])
-    local = _to_object_frame(verts, obj_rot[free], obj_t[free])
+    local = to_object_frame(verts, obj_rot[free], obj_t[free])
     grasp_local = local[n_app - 1]
     hold_z = np.einsum("vj,tj->tv", grasp_local, hold_rot[:, 2]) + hold_t[:, 2:3]   # world z while carried
     if min(verts[..., 2].min(), hold_z.min()) < TABLE_TOP - 0.002:

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import trimesh
 
 import pandas as pd
 
 from pipeline.data.grab import LEFT_HAND_IDS, RIGHT_HAND_IDS, iter_grab, read_grab_sequence
-from pipeline.data.obman import read_obman_meta
+from pipeline.data.mesh_file import read_mesh
+from pipeline.data.obman.meta_reader import read_obman_meta
 from pipeline.data.records import DataFormatError
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
@@ -38,7 +38,7 @@ def sequence_panels(grab_root: Path, model_path: Path, sequences: int, frames: i
         if not own.any():
             continue
         seen.add(rec.name)
-        mesh = trimesh.load(rec.object_mesh, process=False)
+        mesh = read_mesh(rec.object_mesh)
         grasp = int(np.argmax(own.any(1)))
         picks = np.unique(np.linspace(0, rec.num_frames - 1, frames).astype(int).tolist() + [grasp])[:frames + 1]
         model = model_with_template(data, rec.hand_template, rec.side)
@@ -62,7 +62,7 @@ def grasp_panels(obman_root: Path, model_path: Path, count: int) -> list:
     panels = []
     for f in [files[i] for i in np.unique(np.linspace(0, len(files) - 1, count).astype(int))] if files else []:
         rec, scale = read_obman_meta(f, hand_model_path=model_path)
-        mesh = trimesh.load(rec.object_mesh, process=False)
+        mesh = read_mesh(rec.object_mesh)
         ov = scale * mesh.vertices @ rec.object_rotation[0].T + rec.object_translation[0]
         model = models[rec.side]
         with torch.no_grad():
@@ -106,7 +106,7 @@ def obman_sequence_strip(root: Path, model_path: Path, index: int = 0, frames: i
     if not path.is_file():
         raise FileNotFoundError(f"{root}: manifest lists {path.relative_to(root)}, which is missing")
     rec = read_grab_sequence(path, side)
-    mesh = trimesh.load(rec.object_mesh, process=False)
+    mesh = read_mesh(rec.object_mesh)
     model = model_with_template(read_hand_model(model_path), rec.hand_template, rec.side)
     picks = np.unique(np.linspace(0, rec.num_frames - 1, frames).round().astype(int))
     with torch.no_grad():

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import torch
 
-from pipeline.data.obman import write_obman_meta
+from pipeline.data.obman.meta_writer import write_obman_meta
 from pipeline.data.objects import read_index, read_library_object
 from pipeline.data.records import StaticGrasp
 from pipeline.data.synth.grasps import GraspSynthesizer

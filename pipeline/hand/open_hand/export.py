@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import open3d as o3d
 import torch
 
-from pipeline.atomic import atomic_write_text
 from pipeline.hand.layer import HandModel
 from pipeline.hand.measure import hand_length, palm_width
 from pipeline.hand.model_file import HandModelData
@@ -53,7 +51,3 @@ def hand_summary(data: HandModelData) -> dict:
         "volume_cm3": round(float(mesh.get_volume()) * 1e6, 2),
         "j_regressor_error_m": float(np.abs(data.j_regressor @ data.v_template - data.joints).max()),
     }
-
-
-def write_summary(summary: dict, path: str | Path) -> None:
-    atomic_write_text(path, json.dumps(summary, indent=2) + "\n")

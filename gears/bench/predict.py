@@ -20,11 +20,18 @@ import trimesh
 
 from model.disp_net import JointDisplacementNet, template_joints
 from model.fit_mano import ObjectTrack
-from model.inference import GearsPredictor, InferenceParams, Trajectory, canonical_scene, fit_hand
+from model.inference_params import inference_params
 from model.init_net import JointInitNet
-from model.predict_io import load_predictor
+from model.model_inputs import CubeInputs, SensorSettings, file_sha256, rest_cube_center
 from model.predictions import read_segment, segment_object_mesh, split_sequences
+from model.predictor import GearsPredictor, fit_hand
 from model.profiles import disp_net_profile, init_net_profile
+from model.sensor_inputs import canonical_scene
+from model.trained_predictor import load_predictor
+from model.trajectory import Trajectory
+from model.training import InitTrainParams
+from pipeline.data.sensor_cache import CubeParams, SphereParams
+from pipeline.params import dataclass_params
 from pipeline.geometry.rotations import matrix_to_axis_angle
 from pipeline.hand.layer import load_hand_model
 
@@ -59,35 +66,54 @@ def _timed(fn, repeats: int) -> tuple[float, float, object]:
     return statistics.median(times), min(times), result
 
 
+def untrained_settings(params: dict, hand_path: str | Path) -> SensorSettings:
+    """The sensor settings of untrained networks: params.yaml's (``frames.fps``,
+    ``sensor.cube``, ``sensor.sphere``, ``train_init.cube_points``), else their defaults."""
+    sensor = params.get("sensor") or {}
+    cube = dataclass_params(CubeParams, sensor.get("cube") or {}, "sensor.cube")
+    sphere = dataclass_params(SphereParams, sensor.get("sphere") or {}, "sensor.sphere")
+    points = dataclass_params(InitTrainParams, params.get("train_init") or {}, "train_init").cube_points
+    center = rest_cube_center(hand_path) if cube.center is None else tuple(float(c) for c in cube.center)
+    fps = float((params.get("frames") or {}).get("fps", 30.0))
+    return SensorSettings(fps, CubeInputs(cube.side, center, points, cube.max_wrist_distance), cube.sample_points,
+                          cube.seed, sphere.radius, sphere.k, file_sha256(hand_path))
+
+
 def run_predict_bench(model_dir: str | Path, hand_path: str | Path, frames_dir: str | Path, threads: int = 1,
-                      repeats: int = 5, frames: int = 30, params: InferenceParams = InferenceParams()) -> dict:
-    """Run and print the benchmark with the inference settings ``params`` (``gears``
-    passes params.yaml's); returns the figures (seconds)."""
+                      repeats: int = 5, frames: int = 30, params: dict | None = None,
+                      source: str = "params.yaml") -> dict:
+    """Run and print the benchmark; ``params``: a params.yaml dict (read from ``source``)
+    with the ``predict`` / ``fit_mano`` settings (trained networks take their sensor settings
+    from their files, see :func:`model.trained_predictor.load_predictor`; untrained ones from
+    :func:`untrained_settings`); returns the figures (seconds)."""
     torch.set_num_threads(threads)
+    params = params or {}
     model_dir = Path(model_dir)
     if (model_dir / "init.pt").is_file() and (model_dir / "disp.pt").is_file():
-        predictor, nets = load_predictor(model_dir, hand_path, params), f"trained ({model_dir})"
+        predictor = load_predictor(model_dir / "init.pt", model_dir / "disp.pt", hand_path, params, source, "--hand")
+        nets = f"trained ({model_dir})"
     else:
         torch.manual_seed(0)
         hand = load_hand_model(hand_path)
         predictor = GearsPredictor(JointInitNet(**init_net_profile("default")),
                                    JointDisplacementNet(template_joints(hand), **disp_net_profile("default")),
-                                   hand, params)
+                                   hand, untrained_settings(params, hand_path), inference_params(params))
         nets = "untrained default-profile"
+    fit = predictor.params.fit
     traj, mesh, what = bench_window(frames_dir, frames)
     med, best, pred = _timed(lambda: predictor.predict(traj, mesh, "bench"), repeats)
     target = pred.network_joints
-    scene = canonical_scene(traj, params.fps)
+    scene = canonical_scene(traj, predictor.sensors.fps)
 
     def fit_alone():
         track = ObjectTrack.from_mesh(mesh, scene.object_rot, scene.object_transl)
-        return fit_hand(predictor.hand, target, params.fit, track)
+        return fit_hand(predictor.hand, target, fit, track)
 
     fit_med, fit_best, _ = _timed(fit_alone, repeats)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} thread(s); {nets} networks; "
           f"window: {traj.num_frames} frames of {what} ({len(mesh.faces)} object faces)")
     print(f"  whole method (sensors, networks, MANO fit, mesh): median {med:.3f} s, best {best:.3f} s")
-    print(f"  of which the MANO fit alone (penetration {params.fit.penetration:g}): "
+    print(f"  of which the MANO fit alone (penetration {fit.penetration:g}): "
           f"median {fit_med:.3f} s, best {fit_best:.3f} s")
     print(f"  fit error {pred.fit_error_mm:.2f} mm")
     return {"median_s": med, "best_s": best, "fit_median_s": fit_med, "fit_best_s": fit_best}

@@ -18,9 +18,11 @@ import numpy as np
 import torch
 import trimesh
 
+from pipeline.errors import UserError
 from pipeline.evaluation import metrics as current_metrics
 from pipeline.evaluation.metrics import (ObjectGeometry, contact_iou_pct, contact_maps, evaluate_sequence,
-                                         intersection_volume_cm3, mpjpe_mm, penetration_depth_mm, to_object_frame)
+                                         intersection_volume_cm3, mpjpe_mm, penetration_depth_mm)
+from pipeline.geometry.object_frame import to_object_frame
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.hand.layer import HandModel
 from pipeline.hand.model_file import read_hand_model
@@ -103,23 +105,33 @@ def run_metric_benchmark(model_path: str | Path = "data/hand/open_hand_right.pkl
     return results
 
 
-class BenchError(ValueError):
+class BenchError(UserError, ValueError):
     """A benchmark cannot run as asked (the message says why)."""
 
 
-def metrics_at_revision(rev: str, repo: str | Path = "."):
-    """pipeline/evaluation/metrics.py as of git revision ``rev``, loaded as a separate module
-    (its own imports resolve to the current tree): the previous code path, for timing only."""
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+
+
+def metrics_at_revision(rev: str, repo: str | Path = PROJECT_ROOT):
+    """The metrics module (the file of :mod:`pipeline.evaluation.metrics`, at its path in this
+    tree) as of git revision ``rev`` of ``repo``, loaded as a separate module (its own imports
+    resolve to the current tree): the previous code path, for timing only."""
+    path = Path(current_metrics.__file__).resolve().relative_to(Path(repo).resolve()).as_posix()
     try:
-        source = subprocess.run(["git", "-C", str(repo), "show", f"{rev}:pipeline/evaluation/metrics.py"],
+        source = subprocess.run(["git", "-C", str(repo), "show", f"{rev}:{path}"],
                                 check=True, capture_output=True, text=True).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", "") or str(exc)
-        raise BenchError(f"git show {rev}:pipeline/evaluation/metrics.py failed: {detail.strip()}") from None
+        raise BenchError(f"--against {rev}: git show {rev}:{path} failed: {' '.join(detail.split())}") from None
     name = "metrics_at_" + "".join(c if c.isalnum() else "_" for c in rev)
     module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None))
     sys.modules[name] = module  # dataclasses look their module up there
-    exec(compile(source, f"{rev}:pipeline/evaluation/metrics.py", "exec"), module.__dict__)
+    try:
+        exec(compile(source, f"{rev}:{path}", "exec"), module.__dict__)
+    except ImportError as exc:
+        del sys.modules[name]
+        raise BenchError(f"--against {rev}: {rev}:{path} imports {exc.name or exc}, "
+                         "which this tree no longer has") from None
     return module
 
 

@@ -26,8 +26,10 @@ import trimesh
 from pipeline.data.feature_cache import (column_array, read_object_samples, read_row_group, read_sequences,
                                          write_row_groups)
 from pipeline.data.frames import sequence_seed
+from pipeline.data.mesh_file import read_mesh
 from pipeline.data.sensor_cache import joint_frames, sphere_indices, sphere_table
-from pipeline.geometry.sensors import MIRROR, CubeSpec, ObjectPoints, cube_sensor, points_in_frame
+from pipeline.geometry.mirror import MIRROR, mirrored_mesh
+from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, points_in_frame
 from pipeline.hand.layer import load_hand_model
 
 
@@ -152,12 +154,11 @@ def run_sensor_bench(frames_dir: str | Path = "data/frames", cube_dir: str | Pat
         if not frames_here:
             continue
         if seg["object"] not in meshes:
-            meshes[seg["object"]] = trimesh.load(frames_dir / "objects" / f"{seg['object']}.ply", process=False,
-                                                 force="mesh")
+            meshes[seg["object"]] = read_mesh(frames_dir / "objects" / f"{seg['object']}.ply")
         mesh = meshes[seg["object"]]
         start = time.perf_counter()
         if seg["mirrored"]:
-            mesh = trimesh.Trimesh(mesh.vertices * MIRROR, mesh.faces[:, ::-1], process=False)
+            mesh = mirrored_mesh(mesh)
         cloud, face = trimesh.sample.sample_surface(mesh, 4000, seed=0)   # once per sequence
         cloud_n = mesh.face_normals[face]
         rng = np.random.default_rng(0)

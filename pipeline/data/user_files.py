@@ -1,4 +1,5 @@
-"""Reading the files ``gears evaluate`` scores: hand sequences, the object trajectory, the mesh.
+"""Reading the files a user gives ``gears evaluate`` and ``gears predict``: npz hand sequences and
+trajectories (the object mesh: :func:`pipeline.data.mesh_file.read_mesh`).
 
 Every problem is a :class:`DataFormatError` naming the file (the CLI prints it on one line).
 """
@@ -8,12 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
 from pipeline.data.records import DataFormatError
 from pipeline.geometry.rotations import axis_angle_to_matrix
-
-MESH_SUFFIXES = (".ply", ".obj", ".stl")
 
 
 def load_npz(path: Path) -> dict[str, np.ndarray]:
@@ -65,23 +63,3 @@ def read_trajectory(path: str | Path, frames: int) -> tuple[np.ndarray, np.ndarr
     orient = checked_array(data, "object_orient", path, (frames, 3))
     transl = checked_array(data, "object_transl", path, (frames, 3))
     return axis_angle_to_matrix(orient), transl
-
-
-def read_object_mesh(path: str | Path) -> trimesh.Trimesh:
-    """The object mesh in its own frame (metres; ply, obj or stl), vertex order as stored
-    (contact maps are per stored vertex)."""
-    path = Path(path)
-    if path.suffix.lower() not in MESH_SUFFIXES:
-        raise DataFormatError(f"{path}: unknown mesh format '{path.suffix}' (expected "
-                              f"{', '.join(s[1:] for s in MESH_SUFFIXES)})")
-    if not path.is_file():
-        raise DataFormatError(f"{path}: mesh file not found")
-    try:
-        mesh = trimesh.load(path, process=False, force="mesh")
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise DataFormatError(f"{path}: cannot read mesh ({exc})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise DataFormatError(f"{path}: no triangles in mesh")
-    if not np.isfinite(mesh.vertices).all():
-        raise DataFormatError(f"{path}: mesh has NaN or infinite vertices")
-    return mesh

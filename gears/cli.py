@@ -8,8 +8,10 @@ import sys
 from pathlib import Path
 
 from pipeline.atomic import atomic_write_text
-from pipeline.errors import run_command
 from pipeline.data.records import DataFormatError
+from pipeline.errors import UserError, run_command
+
+DEFAULT_HAND = "data/hand/open_hand_right.pkl"
 
 
 def _hand_data(model: str | None):
@@ -24,7 +26,7 @@ def cmd_hand_export(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if out.suffix.lower() != ".pkl":
-        raise SystemExit(f"{out}: the hand model is written as a MANO-format .pkl")
+        raise UserError(f"{out}: the hand model is written as a MANO-format .pkl")
     write_hand_model(_hand_data(None), out)
     print(f"wrote {out}")
     return 0
@@ -81,7 +83,7 @@ def cmd_data_show(args: argparse.Namespace) -> int:
     if Path(args.mocap).is_dir():
         panels += sequence_panels(Path(args.mocap), Path(args.hand), sequences=2, frames=args.count)
     if not panels:
-        raise SystemExit(f"gears: error: nothing to show in {args.grasps} or {args.mocap}")
+        raise UserError(f"nothing to show in {args.grasps} or {args.mocap}")
     rows = [panels[i:i + args.count] for i in range(0, len(panels), args.count)]
     out = Path(args.out)
     for r, row in enumerate(rows):
@@ -92,7 +94,7 @@ def cmd_data_show(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_sensors(args: argparse.Namespace) -> int:
-    from pipeline.bench.sensors import epoch_read_memory, run_sensor_bench
+    from gears.bench.sensors import epoch_read_memory, run_sensor_bench
 
     figures = run_sensor_bench(args.frames_dir, args.cube_dir, args.model, frames=args.frames,
                                reference_frames=args.reference_frames)
@@ -112,27 +114,31 @@ def cmd_bench_sensors(args: argparse.Namespace) -> int:
               f"(the same data as float32 arrays: {mem['dataset_as_float32_mb']} MB)")
     if args.json:
         atomic_write_text(args.json, json.dumps(figures, indent=2) + "\n")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
     import numpy as np
 
     from pipeline.atomic import atomic_write_text
-    from pipeline.evaluation.inputs import read_hand_sequence, read_object_mesh, read_trajectory
-    from pipeline.evaluation.metrics import evaluate_sequence
+    from pipeline.data.mesh_file import read_mesh
+    from pipeline.data.user_files import read_hand_sequence, read_trajectory
+    from pipeline.evaluation.metrics import CIOU_FRAME_SET, evaluate_sequence
     from pipeline.hand.model_file import read_hand_model
 
     pred_v, pred_j, pred_f = read_hand_sequence(args.pred)
     gt_v, gt_j, gt_f = read_hand_sequence(args.gt, frames=len(pred_v), vertices=pred_v.shape[1])
     rot, transl = read_trajectory(args.trajectory, len(pred_v))
-    mesh = read_object_mesh(args.object)
+    mesh = read_mesh(args.object)
     faces = pred_f if pred_f is not None else gt_f
     if faces is None:
         faces = read_hand_model(args.model).faces
     if faces.max() >= pred_v.shape[1]:
         raise DataFormatError(f"{args.pred}: hand faces index vertex {faces.max()}, the hand has {pred_v.shape[1]}")
     if not args.iv_pitch > 0:
-        raise SystemExit(f"gears: error: --iv-pitch must be positive, got {args.iv_pitch}")
+        raise UserError(f"--iv-pitch must be positive, got {args.iv_pitch}")
     res = evaluate_sequence(pred_v, gt_v, pred_j, gt_j, faces, mesh, rot, transl, iv_pitch=args.iv_pitch)
 
     def plain(value):
@@ -140,49 +146,62 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             return [None if isinstance(x, float) and np.isnan(x) else x for x in value.tolist()]
         return None if isinstance(value, float) and np.isnan(value) else value
 
-    out = {"pred": str(args.pred), "gt": str(args.gt), "object": str(args.object), "iv_pitch_m": args.iv_pitch}
+    out = {"pred": str(args.pred), "gt": str(args.gt), "object": str(args.object), "iv_pitch_m": args.iv_pitch,
+           "ciou_frame_set": CIOU_FRAME_SET}
     out.update({k: plain(v) for k, v in res.items()})
     atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
-    print(f"MPJPE {res['mpjpe_mm']:.2f} mm  PD {res['pd_mm']:.2f} mm  IV {res['iv_cm3']:.3f} cm3  "
-          f"C-IoU {res['ciou_pct']:.1f} %  ({res['frames']} frames) -> {args.json}")
+    print(f"MPJPE {res['mpjpe_mm']:.2f} mm (20 predicted joints: {res['mpjpe20_mm']:.2f} mm)  "
+          f"PD {res['pd_mm']:.2f} mm  IV {res['iv_cm3']:.3f} cm3  C-IoU {res['ciou_pct']:.1f} % "
+          f"(over the {res['ciou_frames']} {CIOU_FRAME_SET})  ({res['frames']} frames) -> {args.json}")
     return 0
 
 
 def cmd_bench_metrics(args: argparse.Namespace) -> int:
-    from pipeline.evaluation.bench import run_metric_benchmark
+    from gears.bench.metrics import run_metric_benchmark
 
     run_metric_benchmark(args.model, frames=args.frames, iv_pitch=args.iv_pitch)
     if args.against:
-        from pipeline.evaluation.bench import BenchError, compare_with_revision
+        from gears.bench.metrics import compare_with_revision
 
-        try:
-            compare_with_revision(args.against, args.model, frames=args.frames, iv_pitch=args.iv_pitch)
-        except BenchError as exc:
-            raise SystemExit(f"gears: error: {exc}") from None
+        compare_with_revision(args.against, args.model, frames=args.frames, iv_pitch=args.iv_pitch)
     return 0
 
 
-def _inference_settings(params_file: str | None):
-    """InferenceParams from ``params_file``, else ./params.yaml when present, else the defaults."""
-    from model.inference import inference_params
+def _read_params(params_file: str | None) -> tuple[dict, str]:
+    """(params dict, its source) of ``params_file``, else of ./params.yaml when present, else
+    ({}, ""): the model files' own settings and the predict / fit_mano defaults."""
     from pipeline.params import load_params
 
     params_file = params_file or ("params.yaml" if Path("params.yaml").is_file() else None)
-    return inference_params(load_params(params_file) if params_file else {})
+    return (load_params(params_file), str(params_file)) if params_file else ({}, "")
+
+
+def _hand_path(flag: str | None, params: dict, source: str) -> tuple[str, str]:
+    """(hand model path, what gave it): ``--hand``, else the params' hand.model_path, else
+    the open hand's default path."""
+    if flag:
+        return flag, "--hand"
+    given = (params.get("hand") or {}).get("model_path")
+    if given:
+        return str(given), f"{source}: hand.model_path"
+    return DEFAULT_HAND, "the default --hand"
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
     import torch
 
-    from model.inference import read_trajectory_file
-    from model.predict_io import load_predictor, write_prediction
-    from pipeline.evaluation.inputs import read_object_mesh
+    from model.predict_io import write_prediction
+    from model.trained_predictor import load_predictor
+    from model.trajectory import read_trajectory_file
+    from pipeline.data.mesh_file import read_mesh
 
-    cfg = _inference_settings(args.params)
+    params, source = _read_params(args.params)
+    hand, hand_source = _hand_path(args.hand, params, source)
     torch.set_num_threads(args.threads)
     traj = read_trajectory_file(args.trajectory, args.side)
-    mesh = read_object_mesh(args.object)
-    predictor = load_predictor(args.model, args.hand, cfg)
+    mesh = read_mesh(args.object)
+    model = Path(args.model)
+    predictor = load_predictor(model / "init.pt", model / "disp.pt", hand, params, source, hand_source)
     pred = predictor.predict(traj, mesh, name=Path(args.object).stem)
     path = write_prediction(pred, args.out, meshes=not args.no_meshes)
     print(f"{traj.num_frames} frames ({traj.side} hand, {traj.fps:g} fps): fit error {pred.fit_error_mm:.2f} mm "
@@ -191,10 +210,19 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 
 def cmd_bench_predict(args: argparse.Namespace) -> int:
-    from model.bench_predict import run_predict_bench
+    from gears.bench.predict import run_predict_bench
 
+    params, source = _read_params(args.params)
     run_predict_bench(args.model, args.hand, args.frames_dir, threads=args.threads, repeats=args.repeats,
-                      frames=args.frames, params=_inference_settings(args.params))
+                      frames=args.frames, params=params, source=source)
+    return 0
+
+
+def cmd_bench_train(args: argparse.Namespace) -> int:
+    from gears.bench.train import run_train_bench
+
+    run_train_bench(args.hand, threads=args.threads, repeats=args.repeats, profiles=args.profiles,
+                    sphere_fill=args.sphere_fill)
     return 0
 
 
@@ -252,8 +280,11 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--out", required=True, help="output directory (hands.npz, meshes/hand_*.ply)")
     pr.add_argument("--side", choices=("right", "left"), default="right")
     pr.add_argument("--model", default="models", help="directory holding init.pt and disp.pt")
-    pr.add_argument("--hand", default="data/hand/open_hand_right.pkl", help="MANO-format right-hand model")
-    pr.add_argument("--params", help="params.yaml with the sensor/predict/fit_mano settings "
+    pr.add_argument("--hand", help="MANO-format right-hand model: the one the networks were trained with "
+                                   f"(default: the params' hand.model_path, else {DEFAULT_HAND})")
+    pr.add_argument("--params", help="params.yaml with the predict/fit_mano settings; the frame rate and "
+                                     "sensor settings are the model files', and a value here that "
+                                     "disagrees with them is refused "
                                      "(default: ./params.yaml when present, else built-in defaults)")
     pr.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a loaded machine)")
     pr.add_argument("--no-meshes", action="store_true", help="write hands.npz only")
@@ -287,6 +318,15 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--params", help="params.yaml with the sensor/predict/fit_mano settings "
                                      "(default: ./params.yaml when present, else built-in defaults)")
     bp.set_defaults(func=cmd_bench_predict)
+    bt = bench.add_parser("train", help="seconds per training step of each network and per 30-frame window "
+                                        "(networks forward, MANO fit); compare --threads 1 and 2")
+    bt.add_argument("--hand", default="data/hand/open_hand_right.pkl", help="MANO-format hand model")
+    bt.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
+    bt.add_argument("--repeats", type=int, default=5)
+    bt.add_argument("--profiles", nargs="+", default=["default", "paper"], help="network profiles to time")
+    bt.add_argument("--sphere-fill", type=float, default=0.5,
+                    help="fraction of valid sphere points (near joints fill K, far ones are empty)")
+    bt.set_defaults(func=cmd_bench_train)
     return parser
 
 

@@ -1,0 +1,5 @@
+"""Benchmarks behind ``gears bench``, one module each: ``sensors`` (cube + sphere extraction and
+cache size, against the published way in the same run), ``metrics`` (ms per frame of the four
+metrics; ``--against REV`` times a git revision's metrics code in the same run), ``predict``
+(one window through the whole method) and ``train`` (network training steps, the 30-frame
+inference path). Each prints its figures."""

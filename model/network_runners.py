@@ -1,0 +1,68 @@
+"""Running the two networks over a whole segment: the initializer per frame in chunks, the
+displacement network over overlapping windows (averaged)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from model.dataset import window_starts
+from model.disp_net import JointDisplacementNet
+from model.init_net import JointInitNet
+
+
+@dataclass
+class NetworkJoints:
+    """Joints (T,21,3) in the wrist frame at the model's rate: init (the initializer's) and
+    full (after the displacement network and any refinement rounds)."""
+
+    init: np.ndarray
+    full: np.ndarray
+
+
+def run_init_net(net: JointInitNet, traj_feature: np.ndarray, cube: np.ndarray, valid: np.ndarray,
+                 chunk_frames: int = 512) -> np.ndarray:
+    """Initialized joints (T,21,3) float32, wrist frame, from traj (T,252), cube (T,N,6),
+    valid (T,); the network is per frame, run ``chunk_frames`` at a time."""
+    out = []
+    with torch.no_grad():
+        for a in range(0, len(traj_feature), chunk_frames):
+            sl = slice(a, a + chunk_frames)
+            out.append(net(torch.as_tensor(traj_feature[sl])[None], torch.as_tensor(cube[sl])[None],
+                           torch.as_tensor(valid[sl])[None])[0].numpy())
+    return np.concatenate(out).astype(np.float32)
+
+
+def window_plan(frames: int, window: int, stride: int) -> list[tuple[int, int]]:
+    """(start, length) of the windows covering ``frames`` frames: every ``stride`` frames
+    plus one ending at the last frame; one window of all frames when there are fewer than
+    ``window``."""
+    if frames <= window:
+        return [(0, frames)]
+    return [(s, window) for s in window_starts(frames, window, stride)]
+
+
+def run_disp_net(net: JointDisplacementNet, init_joints: np.ndarray, sphere: np.ndarray, mask: np.ndarray,
+                 window: int = 30, stride: int = 15, batch_windows: int = 8) -> np.ndarray:
+    """Refined joints (T,21,3) float32, wrist frame: the network over windows of ``window``
+    frames (cut to its max_frames) every ``stride``, each frame the mean of the windows
+    holding it. init_joints (T,21,3); sphere (T,21,K,6); mask (T,21,K)."""
+    t = len(init_joints)
+    window = min(window, int(net.positional.shape[0]))
+    plan = window_plan(t, window, max(1, stride))
+    total = np.zeros((t, 21, 3), np.float64)
+    count = np.zeros(t, np.int64)
+    with torch.no_grad():
+        for b in range(0, len(plan), batch_windows):
+            group = plan[b: b + batch_windows]
+            length = group[0][1]
+            sl = [slice(s, s + length) for s, _ in group]
+            out = net(torch.as_tensor(np.stack([init_joints[x] for x in sl])),
+                      torch.as_tensor(np.stack([sphere[x] for x in sl])),
+                      torch.as_tensor(np.stack([mask[x] for x in sl]))).joints.numpy()
+            for x, joints in zip(sl, out):
+                total[x] += joints
+                count[x] += 1
+    return (total / count[:, None, None]).astype(np.float32)

@@ -1,0 +1,53 @@
+"""DVC stage `data_sources` (always run): fingerprints of the real data roots the params name.
+
+Writes data/sources/{mocap,objects,obman}.json (:mod:`pipeline.data.source_fingerprint`).
+``raw_mocap`` and ``frames`` depend on mocap.json (``data.root`` and ``data.smplx_model_dir``
+when ``data.source`` is grab or intercap), ``objects`` on objects.json (``objects.folder``
+when ``objects.source`` is folder) and ``obman_seqs`` on obman.json (``obman_seqs.root`` and
+``shapenet_root`` when ``obman_seqs.source`` is obman). With the synthetic defaults each
+file holds only the source's name, and nothing downstream re-runs.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from pipeline.atomic import atomic_write_text
+from pipeline.data.source_fingerprint import source_fingerprints
+from pipeline.params import section
+from stages.stage import run_stage
+
+OUT_DIR = Path("data/sources")
+
+
+def fingerprints(params: dict) -> dict[str, dict]:
+    """{file stem: fingerprint} for the three consumers, from a params.yaml dict."""
+    data, objects, obman = section(params, "data"), section(params, "objects"), section(params, "obman_seqs")
+    return {
+        "mocap": source_fingerprints(str(data.get("source", "synthetic")),
+                                     {"root": data.get("root"), "smplx_model_dir": data.get("smplx_model_dir")},
+                                     ("grab", "intercap")),
+        "objects": source_fingerprints(str(objects.get("source", "grab")), {"folder": objects.get("folder")},
+                                       ("folder",)),
+        "obman": source_fingerprints(str(obman.get("source", "synthetic")),
+                                     {"root": obman.get("root"), "shapenet_root": obman.get("shapenet_root")},
+                                     ("obman",)),
+    }
+
+
+def run(params: dict, timings: dict) -> None:
+    for name, value in fingerprints(params).items():
+        path = OUT_DIR / f"{name}.json"
+        text = json.dumps(value, indent=2, sort_keys=True) + "\n"
+        if not path.is_file() or path.read_text() != text:
+            atomic_write_text(path, text)
+
+
+def main() -> int:
+    return run_stage("data_sources", run)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
