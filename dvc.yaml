@@ -788,5 +788,3 @@ stages:
     metrics:
     - metrics/eval.json:
         cache: false
-    - metrics/eval_val.json:
-        cache: false

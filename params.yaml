@@ -162,7 +162,7 @@ fit_mano:
 evaluate:
   splits: [val, test]       # held-out objects: val for every choice, test for the final results only
   iv_pitch: 0.005           # m
-  render_sequences: 3       # test segments (distinct objects) drawn under plots/predict/
+  render_sequences: 3       # segments (distinct objects) of each split drawn under plots/predict/{split}/
   render_frames: 2
   workers: 2                # processes (one object's segments each)
   threads: 1

@@ -5,12 +5,12 @@ frames, :meth:`model.dataset.WindowDataset.segment_item`). On the train split it
 the objects and the very frames, so its error there is smaller than on unseen objects; the
 displacement network must train on inputs that look like test-time inputs. ``train_mode``:
 
-- ``noise`` (default): the train predictions plus AR(1) noise per joint (isotropic), calibrated
+- ``noise``: the train predictions plus AR(1) noise per joint (isotropic), calibrated
   on the val split (unseen objects): the noise's variance is the excess of the val residual's
   mean square over the train residual's (so the train error matches the val error), its
   lag-1 autocorrelation that of the val residuals (network errors are slow: i.i.d. noise
   per frame would be easy to filter away and teach the wrong correction).
-- ``kfold``: the train objects split into ``folds`` groups; a model trained on the other
+- ``kfold`` (params.yaml's): the train objects split into ``folds`` groups; a model trained on the other
   groups predicts each group's segments (unseen objects, as at test time). Costs ``folds``
   more trainings.
 - ``none``: the train predictions as they are.

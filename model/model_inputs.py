@@ -19,13 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import torch
 
 from pipeline.data.feature_cache import check_schema, read_sequences
-from pipeline.data.sensor_cache import rest_hand_center
 from pipeline.errors import UserError
 from pipeline.geometry.trajectory_feature import TRAJ_DIM, TRAJ_OFFSETS
-from pipeline.hand.layer import load_hand_model
 
 # the layout of pipeline.geometry.trajectory_feature.trajectory_features: per time offset (frames at the model
 # rate), 12 channels in this order
@@ -278,12 +275,3 @@ def check_cube_cache(frames_dir: str | Path, cube_dir: str | Path, settings: Sen
     if cube["n_points"] < c.points:
         raise ModelSettingsError(f"{cube_dir}: {cube['n_points']} points per frame but {name} was trained on "
                                  f"{c.points}")
-
-
-def rest_cube_center(hand_path: str | Path) -> tuple[float, float, float]:
-    """``sensor.cube.center: null`` resolved as the cube stage resolves it: the centre of the
-    rest-pose hand's bounding box relative to its wrist (m), from the float64 hand model."""
-    hand = load_hand_model(hand_path, dtype=torch.float64)
-    with torch.no_grad():
-        rest = hand(torch.zeros(1, 3, dtype=torch.float64), torch.zeros(1, 45, dtype=torch.float64))
-    return rest_hand_center(hand.v_template.numpy(), rest.joints[0, 0].numpy())

@@ -18,19 +18,17 @@ meshes. A ``meshes/`` folder holding anything but ``hand_*.ply`` files is refuse
 
 from __future__ import annotations
 
+import io
+import re
+import shutil
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from model.predictor import Prediction
-import io
-import re
-import shutil
-
 from pipeline.atomic import atomic_dir, atomic_write_bytes
 from pipeline.errors import UserError
-
 
 MESH_NAME = re.compile(r"^hand_\d{5}\.ply$")
 

@@ -7,9 +7,10 @@ from pathlib import Path
 from typing import Mapping
 
 from model.inference_params import inference_params
-from model.model_inputs import check_hand, check_params, rest_cube_center, sensor_settings
+from model.model_inputs import check_hand, check_params, sensor_settings
 from model.model_io import ModelFileError, load_model
 from model.predictor import GearsPredictor
+from pipeline.data.sensor_cache import rest_cube_center
 from pipeline.hand.layer import load_hand_model
 
 

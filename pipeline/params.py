@@ -41,6 +41,14 @@ def section(params: dict[str, Any], name: str, source: str = "params.yaml") -> d
     return params[name]
 
 
+def hand_model_path(params: dict[str, Any], source: str = "params.yaml") -> str:
+    """``hand.model_path`` (the MANO-format hand every stage loads), or a clear error if it is unset."""
+    path = section(params, "hand", source).get("model_path")
+    if not isinstance(path, str) or not path:
+        raise ParamsError(f"{source}: hand.model_path must name the MANO-format hand model file, got {path!r}")
+    return path
+
+
 def _fits(value: Any, hint: Any) -> bool:
     """Whether ``value`` (as read from YAML) fits the annotation ``hint``; annotations other
     than the plain kinds below (bool, int, float, str, None, tuples, unions of them) pass."""

@@ -10,11 +10,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
-import torch
-
-from pipeline.data.sensor_cache import CubeParams, build_cube, rest_hand_center
-from pipeline.hand.layer import load_hand_model
-from pipeline.params import dataclass_params, section
+from pipeline.data.sensor_cache import CubeParams, build_cube, rest_cube_center
+from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -26,10 +23,7 @@ def cube_params(params: dict) -> CubeParams:
     """sensor.cube as CubeParams, the centre resolved (null: the rest hand's box centre)."""
     cfg = dataclass_params(CubeParams, section(section(params, "sensor"), "cube", "params.yaml: sensor"), "sensor.cube")
     if cfg.center is None:
-        hand = load_hand_model(section(params, "hand")["model_path"], dtype=torch.float64)
-        rest = hand(torch.zeros(1, 3, dtype=torch.float64), torch.zeros(1, 45, dtype=torch.float64))
-        center = rest_hand_center(hand.v_template.numpy(), rest.joints[0, 0].numpy())
-        cfg = dataclasses.replace(cfg, center=center)
+        cfg = dataclasses.replace(cfg, center=rest_cube_center(hand_model_path(params)))
     return cfg
 
 

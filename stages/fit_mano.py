@@ -22,7 +22,7 @@ from model.predictions import check_predictions_hand, fit_split, mean_train_pose
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import CacheError
 from pipeline.hand.layer import load_hand_model
-from pipeline.params import section
+from pipeline.params import hand_model_path
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -34,7 +34,7 @@ METRICS = Path("metrics/fit_mano.json")
 def run(params: dict, timings: dict) -> dict:
     fit = inference_params(params).fit
     torch.set_num_threads(fit.threads)
-    hand_path = section(params, "hand")["model_path"]
+    hand_path = hand_model_path(params)
     hand = load_hand_model(hand_path)
     splits = sorted(p.stem for p in PRED_DIR.glob("*.parquet"))
     if not splits:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
-from pipeline.params import ParamsError, dataclass_params, section
+from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
 from stages.stage import run_stage
 
 OUT_DIR = Path("data/frames")
@@ -36,7 +36,7 @@ def run(params: dict, timings: dict) -> dict:
     frame_params = dataclass_params(FrameParams, cfg, "frames")
     data = section(params, "data")
     roots = {mocap_root(data): "mocap", **{r: "obman" for r in obman_roots}}
-    table = build_frames(roots, section(params, "hand")["model_path"], OUT_DIR,
+    table = build_frames(roots, hand_model_path(params), OUT_DIR,
                          frame_params, workers, skip_bad=bool(data.get("skip_bad", False)),
                          smplx_model_dir=data.get("smplx_model_dir"))
     summary = {"segments": int(len(table)), "frames": int(table["frames"].sum()),

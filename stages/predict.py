@@ -23,7 +23,7 @@ import torch
 from model.predictions import predict_split
 from model.trained_predictor import load_predictor
 from pipeline.atomic import atomic_dir
-from pipeline.params import section
+from pipeline.params import hand_model_path
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -35,7 +35,7 @@ METRICS = Path("metrics/predict.json")
 
 
 def run(params: dict, timings: dict) -> dict:
-    predictor = load_predictor(INIT_MODEL, DISP_MODEL, section(params, "hand")["model_path"], params)
+    predictor = load_predictor(INIT_MODEL, DISP_MODEL, hand_model_path(params), params)
     cfg = predictor.params
     torch.set_num_threads(cfg.predict.threads)
     summary: dict = {}

@@ -18,7 +18,7 @@ from pipeline.atomic import atomic_path
 from pipeline.data.grab import iter_grab
 from pipeline.data.intercap.sequence import read_intercap_sequence
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
-from pipeline.params import ParamsError, dataclass_params, section
+from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
 from stages.stage import run_stage
 
 OUT_DIR = Path("data/raw_mocap")
@@ -46,7 +46,7 @@ def run(params: dict, timings: dict) -> dict:
     source = data.get("source", "synthetic")
     if source == "synthetic":
         cfg = dataclass_params(MocapParams, section(params, "raw_mocap"), "raw_mocap")
-        rows = synthesize_mocap("data/objects", section(params, "hand")["model_path"], OUT_DIR, cfg)
+        rows = synthesize_mocap("data/objects", hand_model_path(params), OUT_DIR, cfg)
         summary = summarize(rows)
     elif source == "grab":
         records = list(iter_grab(data["root"], skip_bad=bool(data.get("skip_bad", False))))
@@ -58,7 +58,7 @@ def run(params: dict, timings: dict) -> dict:
         if not files:
             raise FileNotFoundError(f"{data['root']}: no InterCap sequences under Res/<sub>/<obj>/<seg>/res.pkl")
         records = [read_intercap_sequence(f, data.get("smplx_model_dir"), "right",
-                                          hand_model_path=section(params, "hand")["model_path"]) for f in files]
+                                          hand_model_path=hand_model_path(params)) for f in files]
         rows = pd.DataFrame([{"path": str(f), "side": "right", "object": r.object_name, "frames": r.num_frames}
                              for f, r in zip(files, records)])
         summary = {"source": "intercap", "root": str(data["root"]), "records": len(records)}

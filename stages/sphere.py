@@ -14,7 +14,7 @@ from pathlib import Path
 from model.disp_net import template_joints
 from pipeline.data.sensor_cache import SphereParams, build_sphere
 from pipeline.hand.layer import load_hand_model
-from pipeline.params import dataclass_params, section
+from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -27,7 +27,7 @@ METRICS = Path("metrics/sphere.json")
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(SphereParams, section(section(params, "sensor"), "sphere", "params.yaml: sensor"),
                            "sensor.sphere")
-    template = template_joints(load_hand_model(section(params, "hand")["model_path"])).numpy()
+    template = template_joints(load_hand_model(hand_model_path(params))).numpy()
     stats = build_sphere(FRAMES_DIR, CUBE_DIR, INIT_DIR, OUT_DIR, cfg, template)
     frames = int(stats["frames"].sum())
     files = list(OUT_DIR.rglob("part-0.parquet"))

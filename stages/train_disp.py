@@ -20,7 +20,7 @@ from model.model_inputs import disp_inputs, file_sha256
 from model.model_io import save_model
 from model.training import DispTrainParams, build_disp_net, sphere_radius, train_disp_net, window_mpjpe
 from pipeline.hand.layer import load_hand_model
-from pipeline.params import dataclass_params, section
+from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -34,7 +34,7 @@ METRICS = Path("metrics/train_disp.json")
 
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(DispTrainParams, section(params, "train_disp"), "train_disp")
-    hand_path = section(params, "hand")["model_path"]
+    hand_path = hand_model_path(params)
     template = template_joints(load_hand_model(hand_path))
     summary: dict = {"enabled": cfg.enabled, "use_attention": cfg.use_attention}
     if cfg.enabled:

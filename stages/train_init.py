@@ -16,7 +16,7 @@ from pathlib import Path
 from model.model_inputs import file_sha256, init_inputs
 from model.model_io import save_model
 from model.training import InitTrainParams, train_init_net
-from pipeline.params import dataclass_params, section
+from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -29,7 +29,7 @@ METRICS = Path("metrics/train_init.json")
 
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(InitTrainParams, section(params, "train_init"), "train_init")
-    hand_sha256 = file_sha256(section(params, "hand")["model_path"])
+    hand_sha256 = file_sha256(hand_model_path(params))
     result = train_init_net(FRAMES_DIR, CUBE_DIR, cfg, RUN_DIR, live_dir=LIVE_DIR)
     save_model(result.model, MODEL, init_inputs(FRAMES_DIR, CUBE_DIR, cfg.cube_points, hand_sha256,
                                                 result.model.length_scale))

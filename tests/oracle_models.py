@@ -11,9 +11,10 @@ import torch
 from model.disp_net import JointDisplacementNet, template_joints
 from model.init_net import JointInitNet
 from model.model_inputs import (TRAJECTORY_FEATURE, CubeInputs, SensorSettings, TrainedInputs, file_sha256,
-                                rest_cube_center, sensor_settings)
+                                sensor_settings)
 from model.profiles import disp_net_profile, init_net_profile
 from model.training import start_at_mean_pose
+from pipeline.data.sensor_cache import rest_cube_center
 
 
 def oracle_init_net(joints_local: np.ndarray) -> JointInitNet:

@@ -117,8 +117,9 @@ def test_fits_and_baseline(ran, open_hand):
 def test_eval_json_layout_and_known_values(ran, open_hand):
     root, _ = ran
     frames = root / "data" / "frames"
-    out, val = (json.loads((root / "metrics" / name).read_text()) for name in ("eval.json", "eval_val.json"))
-    assert (out["split"], val["split"]) == ("test", "val")      # both held-out splits, one file each
+    scored = json.loads((root / "metrics" / "eval.json").read_text())
+    assert list(scored) == ["val", "test"]                      # both held-out splits, keyed by split
+    out, val = scored["test"], scored["val"]
     assert set(val["per_object"]) == set(split_sequences(frames, "val")["object"])
     assert val["frames"] == int(split_sequences(frames, "val")["frames"].sum())
     assert set(val["full"]) == set(out["full"])
@@ -146,7 +147,7 @@ def test_eval_json_layout_and_known_values(ran, open_hand):
     assert out["baseline"]["mpjpe20_mm"] == pytest.approx(np.concatenate(errs)[:, 1:].mean() * 1e3, abs=1e-3)
     assert out["baseline"]["mpjpe20_mm"] == pytest.approx(out["baseline"]["mpjpe_mm"] * 21 / 20, abs=2e-3)
     assert out["frames"] == sum(len(e) for e in errs)
-    assert len(list((root / "plots" / "predict").glob("*.png"))) == 1
+    assert [len(list((root / "plots" / "predict" / s).glob("*.png"))) for s in ("val", "test")] == [1, 1]
 
 
 def test_worker_processes_give_the_serial_fits_and_scores(ran, open_hand_path, tmp_path):
@@ -166,7 +167,7 @@ def test_worker_processes_give_the_serial_fits_and_scores(ran, open_hand_path, t
     for col in ("global_orient", "hand_pose", "transl", "betas", "joints"):
         for a, b in zip(serial[col], parallel[col]):
             np.testing.assert_array_equal(a, b)
-    out = json.loads((root / "metrics" / "eval.json").read_text())
+    out = json.loads((root / "metrics" / "eval.json").read_text())["test"]
     assert list(scores["sequence"]) == [n for n in split_sequences(frames, "test")["sequence"] for _ in range(3)]
     assert {v: summary(scores)[v] for v in ("full", "init_only", "baseline")} == \
         {v: out[v] for v in ("full", "init_only", "baseline")}

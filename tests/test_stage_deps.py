@@ -9,8 +9,8 @@ failure with ``python -m tests.import_graph --write``.
 from __future__ import annotations
 
 import os
+
 import pytest
-import yaml
 
 from pipeline.data.source_fingerprint import source_fingerprints, tree_fingerprint
 from tests.import_graph import (ROOT, code_deps, covered_code, import_closure, imported_modules, read_stages,

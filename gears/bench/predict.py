@@ -22,18 +22,18 @@ from model.disp_net import JointDisplacementNet, template_joints
 from model.fit_mano import ObjectTrack
 from model.inference_params import inference_params
 from model.init_net import JointInitNet
-from model.model_inputs import CubeInputs, SensorSettings, file_sha256, rest_cube_center
+from model.model_inputs import CubeInputs, SensorSettings, file_sha256
 from model.predictions import read_segment, segment_object_mesh, split_sequences
 from model.predictor import GearsPredictor, fit_hand
 from model.profiles import disp_net_profile, init_net_profile
 from model.sensor_inputs import canonical_scene
 from model.trained_predictor import load_predictor
-from model.trajectory import Trajectory
 from model.training import InitTrainParams
-from pipeline.data.sensor_cache import CubeParams, SphereParams
-from pipeline.params import dataclass_params
+from model.trajectory import Trajectory
+from pipeline.data.sensor_cache import CubeParams, SphereParams, rest_cube_center
 from pipeline.geometry.rotations import matrix_to_axis_angle
 from pipeline.hand.layer import load_hand_model
+from pipeline.params import dataclass_params
 
 
 def bench_window(frames_dir: str | Path, frames: int) -> tuple[Trajectory, trimesh.Trimesh, str]:

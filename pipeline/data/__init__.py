@@ -1,0 +1,1 @@
+"""Data: the object library, dataset readers (GRAB, ObMan, InterCap), synthetic data, canonical frames and the caches."""

@@ -1,6 +1,6 @@
 """Canonicalized frames: from any reader's SequenceRecord to the model's per-frame inputs.
 
-Steps (the published preprocessing, DESIGN "Facts from the published GEARS code"):
+Steps (the published GEARS preprocessing; docs/design.md, "Frames"):
 1. resample to ``fps`` (30): linear for translations, SLERP for every rotation, nearest
    frame for contacts (an integer ratio such as GRAB's 120 -> 30 picks every 4th frame);
 2. mirror a left hand and its object to the right (x -> -x: ``R -> M R M``, axis-angle

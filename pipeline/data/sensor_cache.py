@@ -34,6 +34,7 @@ from pipeline.data.objects import surface_sample
 from pipeline.geometry.object_frame import to_object_frame
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor
 from pipeline.hand.ik import analytic_ik
+from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import map_jobs
 
 log = logging.getLogger(__name__)
@@ -55,6 +56,16 @@ def rest_hand_center(v_template: np.ndarray, wrist: np.ndarray) -> tuple[float, 
     cube's default centre in the wrist frame (at rest the wrist frame is the model frame)."""
     lo, hi = v_template.min(0), v_template.max(0)
     return tuple(float(x) for x in (lo + hi) / 2 - wrist)
+
+
+def rest_cube_center(hand_path: str | Path) -> tuple[float, float, float]:
+    """``sensor.cube.center: null`` resolved (by the cube stage, and to check a model file's
+    record): the centre of the rest-pose hand's bounding box relative to its wrist (m), from
+    the float64 hand model."""
+    hand = load_hand_model(hand_path, dtype=torch.float64)
+    with torch.no_grad():
+        rest = hand(torch.zeros(1, 3, dtype=torch.float64), torch.zeros(1, 45, dtype=torch.float64))
+    return rest_hand_center(hand.v_template.numpy(), rest.joints[0, 0].numpy())
 
 
 def cache_params(params: CubeParams) -> dict:

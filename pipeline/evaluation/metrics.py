@@ -1,6 +1,6 @@
 """The four hand-object metrics: MPJPE, penetration depth, intersection volume, contact IoU.
 
-Definitions (DESIGN.md "Metrics"):
+Definitions (docs/design.md, "Evaluation"):
 
 - MPJPE (mm): mean Euclidean error over the 21 joints and all frames; MPJPE-20 (mm) the same
   over the 20 predicted joints (joint 0, the wrist, is an input of the method and scores 0 by
