@@ -1,6 +1,7 @@
 """DVC stage `init_joints`: the initializer's joints for every frame -> data/init_joints/.
 
-Runs models/init.pt over every segment of every split (params ``init_joints``; the train
+Runs models/init.pt (refused when its record disagrees with train_init.cube_points or
+with the frames / cube caches) over every segment of every split (params ``init_joints``; the train
 split's joints made test-like by ``train_mode``, see :mod:`model.init_joints`; ``kfold``
 also reads ``train_init`` to train its fold models) and writes the partitioned Parquet cache
 plus metrics/init_joints.json (MPJPE of the stored joints per split, the train split's
@@ -20,6 +21,7 @@ from tqdm import tqdm
 from model.dataset import WindowDataset
 from model.init_joints import (InitJointsParams, add_noise, calibrate_noise, ground_truth, kfold_groups, mpjpe_mm,
                                predict_segment, write_init_joints)
+from model.model_inputs import check_cube_cache, check_params, sensor_settings
 from model.model_io import load_model
 from model.training import InitTrainParams, train_init_net, train_objects
 from pipeline.data.feature_cache import CacheError, read_sequences
@@ -39,7 +41,10 @@ def run(params: dict, timings: dict) -> dict:
     train_cfg = dataclass_params(InitTrainParams, section(params, "train_init"), "train_init")
     cfg = dataclass_params(InitJointsParams, section(params, "init_joints"), "init_joints")
     torch.set_num_threads(cfg.threads)
-    model = load_model(MODEL).net
+    saved = load_model(MODEL)    # refuse a model trained on other cube points or other caches than it is fed
+    check_params({"train_init": {"cube_points": train_cfg.cube_points}}, "params.yaml", {str(MODEL): saved.inputs})
+    check_cube_cache(FRAMES_DIR, CUBE_DIR, sensor_settings((str(MODEL), saved.inputs), None), str(MODEL))
+    model = saved.net
     splits = tuple(sorted(read_sequences(FRAMES_DIR)["split"].unique()))
     ds = WindowDataset(FRAMES_DIR, CUBE_DIR, splits, include_synthetic=True, cube_points=train_cfg.cube_points)
     seqs = ds.sequences

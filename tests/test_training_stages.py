@@ -256,6 +256,20 @@ def test_train_modes_none_and_kfold(mode, tmp_path, tiny_caches, open_hand_path,
     np.testing.assert_array_equal(stored[val], plain[val])
 
 
+def test_init_joints_refuses_a_model_trained_on_other_cube_points(trained, tmp_path, monkeypatch, capsys):
+    shutil.copytree(trained, tmp_path / "project")
+    monkeypatch.chdir(tmp_path / "project")
+    params = load_params("params.yaml")
+    params["train_init"]["cube_points"] += 1
+    Path("params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    before = _digest(Path("data/init_joints"))
+    assert __import__("stages.init_joints", fromlist=["main"]).main() == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"stages.init_joints: error: params.yaml: train_init.cube_points is {TINY_TRAIN['cube_points'] + 1} "
+                   f"but models/init.pt was trained with {TINY_TRAIN['cube_points']}"), err
+    assert _digest(Path("data/init_joints")) == before
+
+
 def test_residual_moments_exact():
     r = np.broadcast_to(np.array([1.0, 2.0, 3.0])[:, None, None], (3, 21, 3))
     q = np.broadcast_to(np.array([2.0, -2.0])[:, None, None], (2, 21, 3))
