@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 
 import dataclasses
+import hashlib
 import logging
 import random
 import time
@@ -103,12 +104,24 @@ def _to_device(batch: dict, device: torch.device) -> dict:
     return {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
 
 
+def code_fingerprint(root: Path = Path(__file__).resolve().parents[1]) -> str:
+    """sha256 of every .py file of the library and the model packages (``pipeline/``,
+    ``model/`` under ``root``), path and bytes: a checkpoint written by other code is never
+    resumed (DVC re-runs a training stage after a change to the code it imports; resuming the
+    old run's finished checkpoint would hand back weights of the old code)."""
+    digest = hashlib.sha256()
+    for path in sorted(p for pkg in ("pipeline", "model") for p in (root / pkg).rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def _resume_key(config: TrainConfig, model: nn.Module, data_tag: str | None = None) -> dict:
-    """What must match for a checkpoint to be resumed: everything but the epoch count (and
-    the caller's fingerprint of the training data, when given)."""
+    """What must match for a checkpoint to be resumed: everything but the epoch count, the
+    code (:func:`code_fingerprint`) and the caller's fingerprint of the training data, when given."""
     settings = dataclasses.asdict(config)
     settings.pop("epochs")
-    return {"train": settings, "kind": type(model).__name__, "model": model.config, "data": data_tag}
+    return {"train": settings, "kind": type(model).__name__, "model": model.config, "data": data_tag,
+            "code": code_fingerprint()}
 
 
 def _load_checkpoint(path: Path) -> dict:
@@ -140,8 +153,8 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
     Writes ``out_dir/checkpoint.pt`` after every epoch; DVCLive logs ``train/loss`` (mean
     over the epoch's batches), ``val/loss`` (when ``val_dataset`` is given) and ``lr`` to
     ``live_dir`` (default ``out_dir/live``). An existing checkpoint with the same settings
-    is resumed; one with different settings is set aside (logged) and training starts over.
-    ``data_tag`` (e.g. a hash of the cache files) is part of those settings, so a checkpoint
+    is resumed; one with different settings or code is set aside (logged) and training starts
+    over. ``data_tag`` (e.g. a hash of the cache files) is part of those settings, so a checkpoint
     of other data is never resumed.
     """
     out_dir = Path(out_dir)

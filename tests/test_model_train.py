@@ -140,6 +140,39 @@ def test_checkpoint_with_other_settings_starts_over(tmp_path):
     assert (tmp_path / "run" / "checkpoint.stale.pt").is_file()
 
 
+def test_a_finished_checkpoint_of_other_code_is_not_resumed(tmp_path, monkeypatch):
+    """After a code change DVC re-runs the stage: it must train anew, not hand back the old run."""
+    import model.train as train_module
+
+    data = WindowSet(4, seed=4)
+    config = TrainConfig(epochs=2, batch_size=2, lr=1e-3)
+    first = train(_init_net(), data, init_batch_loss, config, tmp_path / "run", progress=False)
+    again = train(_init_net(seed=5), data, init_batch_loss, config, tmp_path / "run", progress=False)
+    assert again.history == first.history and not (tmp_path / "run" / "checkpoint.stale.pt").exists()  # resumed
+    monkeypatch.setattr(train_module, "code_fingerprint", lambda: "other code")
+    calls = {"n": 0}
+
+    def counting(model, batch):
+        calls["n"] += 1
+        return init_batch_loss(model, batch)
+
+    train(_init_net(), data, counting, config, tmp_path / "run", progress=False)
+    assert calls["n"] == 2 * 2 and (tmp_path / "run" / "checkpoint.stale.pt").is_file()   # 2 epochs x 2 batches
+
+
+def test_the_code_fingerprint_follows_every_library_file(tmp_path):
+    from model.train import code_fingerprint
+
+    for rel in ("pipeline/a.py", "model/b.py", "stages/c.py"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text("x = 1\n")
+    before = code_fingerprint(tmp_path)
+    (tmp_path / "stages/c.py").write_text("x = 2\n")          # not library code
+    assert code_fingerprint(tmp_path) == before
+    (tmp_path / "model/b.py").write_text("x = 2\n")
+    assert code_fingerprint(tmp_path) != before
+
+
 
 @pytest.mark.parametrize("val_sign", [1.0, -3.0])
 def test_select_best_returns_the_weights_of_the_lowest_val_loss(tmp_path, val_sign):
