@@ -38,11 +38,8 @@ def fingerprints(params: dict) -> dict[str, dict]:
 
 
 def run(params: dict, timings: dict) -> None:
-    for name, value in fingerprints(params).items():
-        path = OUT_DIR / f"{name}.json"
-        text = json.dumps(value, indent=2, sort_keys=True) + "\n"
-        if not path.is_file() or path.read_text() != text:
-            atomic_write_text(path, text)
+    for name, value in fingerprints(params).items():   # DVC removed the old files (they are outs)
+        atomic_write_text(OUT_DIR / f"{name}.json", json.dumps(value, indent=2, sort_keys=True) + "\n")
 
 
 def main() -> int:

@@ -64,6 +64,17 @@ def _ms(fn, frames: int, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats / frames * 1e3
 
 
+def _turned_sequences(model: HandModel, mesh, frames: int):
+    """The bench's prediction and ground truth on a turned object: world vertices (T,V,3) m
+    of both, their joints (T,21,3), the object's rotations (T,3,3) and zero translations (T,3)."""
+    pred_v, pred_j = _approach(model, mesh, frames, seed=0)
+    gt_v, gt_j = _approach(model, mesh, frames, seed=1)
+    rot = axis_angle_to_matrix(np.tile([0.0, 0.0, 0.3], (frames, 1)))  # a turned object: hands go to its frame
+    pred_w = np.einsum("tij,tvj->tvi", rot, pred_v)
+    gt_w = np.einsum("tij,tvj->tvi", rot, gt_v)
+    return pred_w, gt_w, pred_j, gt_j, rot, np.zeros((frames, 3))
+
+
 def run_metric_benchmark(model_path: str | Path = "data/hand/open_hand_right.pkl", frames: int = 40,
                          repeats: int = 3, iv_pitch: float = 0.005) -> dict[str, dict[str, float]]:
     """Print and return ms/frame per object for ``mpjpe``, ``pd``, ``contacts`` (one hand's
@@ -75,12 +86,7 @@ def run_metric_benchmark(model_path: str | Path = "data/hand/open_hand_right.pkl
     results = {}
     print(f"metric speed, ms per frame ({frames} frames: half approaching, half touching/pressing; IV pitch {iv_pitch * 1e3:g} mm)")
     for name, mesh in bench_objects().items():
-        pred_v, pred_j = _approach(model, mesh, frames, seed=0)
-        gt_v, gt_j = _approach(model, mesh, frames, seed=1)
-        zero = np.zeros((frames, 3))
-        rot = axis_angle_to_matrix(np.tile([0.0, 0.0, 0.3], (frames, 1)))  # a turned object: hands go to its frame
-        pred_w = np.einsum("tij,tvj->tvi", rot, pred_v)
-        gt_w = np.einsum("tij,tvj->tvi", rot, gt_v)
+        pred_w, gt_w, pred_j, gt_j, rot, zero = _turned_sequences(model, mesh, frames)
         start = time.perf_counter()
         obj = ObjectGeometry.from_mesh(mesh)
         obj.voxel_occupancy(iv_pitch)
@@ -147,12 +153,7 @@ def compare_with_revision(rev: str, model_path: str | Path = "data/hand/open_han
     rows = {}
     print(f"all four metrics, ms per frame: {rev} vs this tree (median of {repeats} interleaved runs)")
     for name, mesh in bench_objects().items():
-        pred_v, pred_j = _approach(model, mesh, frames, seed=0)
-        gt_v, gt_j = _approach(model, mesh, frames, seed=1)
-        rot = axis_angle_to_matrix(np.tile([0.0, 0.0, 0.3], (frames, 1)))
-        zero = np.zeros((frames, 3))
-        pred_w = np.einsum("tij,tvj->tvi", rot, pred_v)
-        gt_w = np.einsum("tij,tvj->tvi", rot, gt_v)
+        pred_w, gt_w, pred_j, gt_j, rot, zero = _turned_sequences(model, mesh, frames)
         runs, results = {}, {}
         for tag, mod in (("old", old), ("new", current_metrics)):
             obj = mod.ObjectGeometry.from_mesh(mesh)
