@@ -48,7 +48,7 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
             title, v, f = panel[:3]
             base = panel[3] if len(panel) > 3 else None
             ax = fig.add_subplot(len(views), n, row * n + col + 1, projection="3d")
-            view_dir = _view_direction(elev, azim)
+            view_dir = view_direction(elev, azim)
             light = view_dir + np.array([0.0, 0.0, 0.3])
             light /= np.linalg.norm(light)
             box = every if shared_box else v
@@ -78,7 +78,7 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
     return out
 
 
-def _view_direction(elev: float, azim: float) -> np.ndarray:
+def view_direction(elev: float, azim: float) -> np.ndarray:
     """Unit vector from the scene toward the camera for matplotlib's y-up view angles."""
     e, a = np.deg2rad(elev), np.deg2rad(azim)
     # with vertical_axis="y", matplotlib maps (x, y, z) -> (z, x, y) before its z-up camera
