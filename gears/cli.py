@@ -203,7 +203,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     model = Path(args.model)
     predictor = load_predictor(model / "init.pt", model / "disp.pt", hand, params, source, hand_source)
     pred = predictor.predict(traj, mesh, name=Path(args.object).stem)
-    path = write_prediction(pred, args.out, meshes=not args.no_meshes)
+    path = write_prediction(pred, args.out, traj, mesh, Path(args.object).stem, meshes=not args.no_meshes)
     print(f"{traj.num_frames} frames ({traj.side} hand, {traj.fps:g} fps): fit error {pred.fit_error_mm:.2f} mm "
           f"-> {path}" + ("" if args.no_meshes else f" and {Path(args.out) / 'meshes'}/hand_*.ply"))
     return 0
