@@ -10,14 +10,16 @@ PIP := $(PY) -m pip --disable-pip-version-check -q
 STAMP := $(VENV)/.gears-installed
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 APT_PACKAGES := libusb-1.0-0 libgomp1
+TEST_APT_PACKAGES := chromium chromium-driver
 
-.PHONY: setup system-deps repro test clean
+.PHONY: setup system-deps test-system-deps repro test clean
 
 setup: system-deps $(STAMP)
 
-# open3d's wheel links against libusb-1.0; install only what is missing.
-system-deps:
-	@missing=""; for p in $(APT_PACKAGES); do \
+# open3d's wheel links against libusb-1.0, and the browser test (tests/test_view_browser.py)
+# drives Debian's headless chromium; install only what is missing.
+system-deps test-system-deps:
+	@missing=""; for p in $(if $(filter test-%,$@),$(TEST_APT_PACKAGES),$(APT_PACKAGES)); do \
 	  dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing system packages:$$missing"; \
@@ -38,7 +40,7 @@ $(STAMP): pyproject.toml Makefile
 repro: setup
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc repro
 
-test: setup
+test: setup test-system-deps
 	$(PY) -m pytest -q tests
 
 clean:

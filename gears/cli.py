@@ -209,6 +209,19 @@ def cmd_predict(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    from gears.viewer.app import serve
+    from gears.viewer.sources import prediction_catalog, split_catalog
+
+    if (args.out_dir is None) == (args.split is None):
+        raise UserError("gears view: give a gears predict output directory or --split (val or test), not both")
+    if args.out_dir is not None:
+        catalog = prediction_catalog(args.out_dir)
+    else:
+        catalog = split_catalog(args.hand, args.frames_dir, args.fits_dir, args.split)
+    return serve(catalog, args.host, args.port)
+
+
 def cmd_bench_predict(args: argparse.Namespace) -> int:
     from gears.bench.predict import run_predict_bench
 
@@ -289,6 +302,16 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a loaded machine)")
     pr.add_argument("--no-meshes", action="store_true", help="write hands.npz only")
     pr.set_defaults(func=cmd_predict)
+
+    vw = sub.add_parser("view", help="watch a prediction or the evaluate segments in the browser (viser)")
+    vw.add_argument("out_dir", nargs="?", help="a gears predict output directory (its hands.npz)")
+    vw.add_argument("--split", help="instead: browse the evaluate segments of this split (val or test)")
+    vw.add_argument("--frames-dir", default="data/frames", help="with --split: the frames cache")
+    vw.add_argument("--fits-dir", default="data/fits", help="with --split: the fit_mano outputs ({split}.parquet)")
+    vw.add_argument("--hand", default=DEFAULT_HAND, help="with --split: the MANO-format hand the fits use")
+    vw.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")
+    vw.add_argument("--port", type=int, default=8080, help="port (the next free one when taken)")
+    vw.set_defaults(func=cmd_view)
 
     bench = sub.add_parser("bench", help="benchmarks that print figures").add_subparsers(dest="bench_command",
                                                                                         required=True)

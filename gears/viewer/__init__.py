@@ -1,0 +1,1 @@
+"""``gears view``: hand-object clips in the browser (viser); see :mod:`gears.viewer.app`."""
