@@ -50,4 +50,4 @@ def split_catalog(hand: str | Path, frames_dir: str | Path, fits_dir: str | Path
     for row in segments.sort_values(["object", "sequence"]).itertuples():
         takes.setdefault(str(row.object), {})[f"{row.sequence} ({row.frames} frames)"] = str(row.sequence)
     return ClipCatalog(f"{split} split: {frames_dir}", takes,
-                       lambda key: clip_from_split(hand_data, frames_dir, fits_path, split, key, fps))
+                       lambda key: clip_from_split(hand_data, frames_dir, fits_path, split, key, fps=fps))
