@@ -32,14 +32,14 @@ from pipeline.evaluation.metrics import CONTACT_THRESHOLD, ObjectGeometry, conta
 from pipeline.geometry.object_frame import to_object_frame
 from pipeline.hand.layer import HandModel
 from pipeline.hand.model_file import HandModelData
+from pipeline.hand.render import OBJECT_COLOUR, hand_and_object
 from pipeline.hand.video import render_video
 
 TRUTH = "ground truth"
 PREDICTION = "prediction"
-SKIN = np.array([0.90, 0.72, 0.60])
 # object vertex colours by contact class (CONTACT_NONE, _PREDICTED, _TRUE, _BOTH)
 CONTACT_NONE, CONTACT_PREDICTED, CONTACT_TRUE, CONTACT_BOTH = 0, 1, 2, 3
-CONTACT_COLOURS = np.array([[0.55, 0.65, 0.80],    # no contact: blue-grey
+CONTACT_COLOURS = np.array([OBJECT_COLOUR,          # no contact: blue-grey
                             [0.95, 0.55, 0.10],    # predicted only: orange
                             [0.20, 0.70, 0.30],    # true only: green
                             [0.85, 0.10, 0.45]])   # both: magenta
@@ -168,10 +168,10 @@ def split_segments(frames_dir: str | Path, split: str) -> pd.DataFrame:
 
 
 def clip_from_split(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path, split: str,
-                    sequence: str, variants: tuple[str, ...] = VARIANTS, fps: float | None = None) -> Clip:
+                    sequence: str, fps: float, variants: tuple[str, ...] = VARIANTS) -> Clip:
     """The clip of one evaluate segment: the ground truth (:data:`TRUTH`) and each of
     ``variants`` present in ``fits_path`` (data/fits/{split}.parquet), in the canonical
-    right-hand world the segment is scored in; ``fps``: the frames cache's rate (for playback)."""
+    right-hand world the segment is scored in; ``fps``: the frames cache's rate (frames.fps)."""
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
     match = seqs[seqs["sequence"] == sequence]
@@ -190,15 +190,20 @@ def clip_from_split(hand_data: HandModelData, frames_dir: str | Path, fits_path:
             hands[variant], joints[variant] = fitted_hand(hand, fits.loc[variant])
     if len(hands) == 1:
         raise CacheError(f"{fits_path}: no fit of {sequence} (rerun fit_mano)")
-    return Clip(sequence, float(fps or 30.0), np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
+    return Clip(sequence, float(fps), np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
                 seg.scene.object_rot, seg.scene.object_transl, np.asarray(hand_data.faces, np.int64), hands, joints)
 
 
+def face_classes(classes: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Contact class per object face: vertex classes (...,N) uint8, faces (M,3) -> (...,M)
+    uint8, the strongest class among the face's vertices (both > true > predicted > none)."""
+    return classes[..., faces].max(-1)
+
+
 def object_face_colours(classes: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Per-face RGB (M,3) of an object from its vertices' contact classes (N,) uint8: a face
-    takes the strongest class among its vertices (both > true > predicted > none)."""
-    rank = np.array([0, 1, 2, 3])[classes][faces].max(1)
-    return CONTACT_COLOURS[rank]
+    """Per-face RGB (M,3) of an object from its vertices' contact classes (N,) uint8
+    (:func:`face_classes`, coloured by :data:`CONTACT_COLOURS`)."""
+    return CONTACT_COLOURS[face_classes(classes, faces)]
 
 
 def clip_video(clip: Clip, out: str | Path, labels: tuple[str, ...] | None = None,
@@ -209,9 +214,6 @@ def clip_video(clip: Clip, out: str | Path, labels: tuple[str, ...] | None = Non
     at ``fps / stride`` (real time)."""
     labels = tuple(labels or clip.hands)
     contacts = contacts or clip_contacts(clip)
-    skin = np.tile(SKIN, (len(clip.hand_faces), 1))
-    faces = {label: np.concatenate([clip.hand_faces, clip.object_faces + clip.hands[label].shape[1]])
-             for label in labels}
 
     legend = "orange predicted, green true, magenta both" if clip.truth else "orange contact"
 
@@ -224,8 +226,8 @@ def clip_video(clip: Clip, out: str | Path, labels: tuple[str, ...] | None = Non
                 c = contacts[label]
                 title = f"{label}\nPD {c.pd_mm[t]:.1f} mm" + (
                     f"  C-IoU {c.ciou_pct[t]:.0f} %" if label != clip.truth and np.isfinite(c.ciou_pct[t]) else "")
-                colours = np.concatenate([skin, object_face_colours(c.classes[t], clip.object_faces)])
-                panels.append((title, np.concatenate([clip.hands[label][t], obj]), faces[label], colours))
+                panels.append((title, *hand_and_object(clip.hands[label][t], clip.hand_faces, obj, clip.object_faces,
+                                                       object_face_colours(c.classes[t], clip.object_faces))))
             yield panels, f"{clip.name}  frame {t + 1:4d}/{n}   object: {legend}"
 
     return render_video(frames(), out, clip.fps / stride, clip.bounds(), len(labels))

@@ -43,7 +43,7 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
     save_model(init, root / "models" / "init.pt",
                oracle_inputs(init, open_hand_path, sample_points=2048, center=(-0.08, -0.01, 0.02), cube_points=64))
     save_model(disp, root / "models" / "disp.pt", oracle_inputs(disp, open_hand_path, sample_points=2048, sphere_k=32))
-    params = {"hand": {"model_path": str(open_hand_path)},
+    params = {"hand": {"model_path": str(open_hand_path)}, "frames": {"fps": 30.0},
               "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
               "predict": {"splits": ["test", "val"]},
               "fit_mano": {"iterations": 2, "workers": 2},
@@ -148,6 +148,28 @@ def test_eval_json_layout_and_known_values(ran, open_hand):
     assert out["baseline"]["mpjpe20_mm"] == pytest.approx(out["baseline"]["mpjpe_mm"] * 21 / 20, abs=2e-3)
     assert out["frames"] == sum(len(e) for e in errs)
     assert [len(list((root / "plots" / "predict" / s).glob("*.png"))) for s in ("val", "test")] == [1, 1]
+
+
+def test_the_evaluate_stage_writes_a_video_of_each_drawn_segment_that_decodes(ran):
+    import imageio.v2 as imageio
+
+    root, _ = ran
+    frames = root / "data" / "frames"
+    for split in ("val", "test"):
+        videos = sorted((root / "plots" / "predict" / split).glob("*.mp4"))
+        first = split_sequences(frames, split).iloc[0]
+        assert [v.name for v in videos] == [first["sequence"].replace("/", "_") + ".mp4"]
+        reader = imageio.get_reader(videos[0])
+        try:
+            assert reader.count_frames() == int(first["frames"])      # every frame of the segment, at 30 fps
+            assert reader.get_meta_data()["fps"] == pytest.approx(30.0)
+            image = reader.get_data(int(first["frames"]) // 2)
+        finally:
+            reader.close()
+        third = image.shape[1] // 3                                 # ground truth | full | init_only
+        for panel in (image[:, :third], image[:, third:2 * third], image[:, 2 * third:]):
+            drawn = (panel < 240).any(-1).mean()                    # not the white background
+            assert 0.01 < drawn < 0.9, drawn
 
 
 def test_worker_processes_give_the_serial_fits_and_scores(ran, open_hand_path, tmp_path):

@@ -7,8 +7,8 @@ import pytest
 import trimesh
 
 from gears.viewer.app import frame_text
-from gears.viewer.scene import OVERLAID, SIDE_BY_SIDE, face_classes, panel_offsets
-from model.clips import CONTACT_BOTH, CONTACT_NONE, CONTACT_PREDICTED, CONTACT_TRUE, TRUTH, Clip, clip_contacts
+from gears.viewer.scene import OVERLAID, SIDE_BY_SIDE, panel_offsets
+from model.clips import CONTACT_BOTH, CONTACT_NONE, CONTACT_PREDICTED, CONTACT_TRUE, TRUTH, Clip, clip_contacts, face_classes
 
 
 def test_a_face_takes_the_strongest_class_of_its_vertices():

@@ -14,7 +14,7 @@ import numpy as np
 import viser
 import viser.transforms as tf
 
-from model.clips import CONTACT_COLOURS, CONTACT_LABELS, Clip, HandContacts
+from model.clips import CONTACT_COLOURS, CONTACT_LABELS, Clip, HandContacts, face_classes
 from pipeline.hand.render import SKIN
 
 SIDE_BY_SIDE, OVERLAID = "side by side", "overlaid"
@@ -29,12 +29,6 @@ _NO_FACES = np.zeros((1, 3), np.uint32)   # one degenerate triangle: draws nothi
 def rgb(colour: np.ndarray) -> tuple[int, int, int]:
     """An RGB colour in [0, 1] (3,) as viser's 0-255 integers."""
     return tuple(int(round(255 * float(c))) for c in colour)
-
-
-def face_classes(classes: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Contact class per object face: vertex classes (T,N) uint8, faces (M,3) -> (T,M) uint8,
-    the strongest class among a face's vertices, as :func:`model.clips.object_face_colours` colours it."""
-    return classes[:, faces].max(-1)
 
 
 def panel_offsets(count: int, step: float) -> np.ndarray:

@@ -14,7 +14,8 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 from pipeline.atomic import atomic_path  # noqa: E402
 
-_SKIN = np.array([0.90, 0.72, 0.60])
+SKIN = np.array([0.90, 0.72, 0.60])           # hand faces
+OBJECT_COLOUR = np.array([0.55, 0.65, 0.80])  # object faces (no contact)
 
 
 def shade_faces(vertices: np.ndarray, faces: np.ndarray, light: np.ndarray,
@@ -25,8 +26,18 @@ def shade_faces(vertices: np.ndarray, faces: np.ndarray, light: np.ndarray,
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
     lambert = np.clip(n @ light, 0.0, 1.0)
-    colour = _SKIN[None] if base is None else base
+    colour = SKIN[None] if base is None else base
     return np.clip(colour * (0.35 + 0.65 * lambert[:, None]), 0, 1)
+
+
+def hand_and_object(hand_v: np.ndarray, hand_f: np.ndarray, obj_v: np.ndarray, obj_f: np.ndarray,
+                    obj_colours: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One mesh of a hand (V,3), (F,3) and an object (N,3), (M,3), same frame: (vertices
+    (V+N,3), faces (F+M,3), face colours (F+M,3)): the hand in SKIN, the object in
+    ``obj_colours`` (M,3) (default OBJECT_COLOUR)."""
+    colours = np.concatenate([np.tile(SKIN, (len(hand_f), 1)),
+                              np.tile(OBJECT_COLOUR, (len(obj_f), 1)) if obj_colours is None else obj_colours])
+    return np.concatenate([hand_v, obj_v]), np.concatenate([hand_f, obj_f + len(hand_v)]), colours
 
 
 def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str | Path,

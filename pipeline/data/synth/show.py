@@ -15,17 +15,8 @@ from pipeline.data.obman.meta_reader import read_obman_meta
 from pipeline.data.records import DataFormatError
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
+from pipeline.hand.render import hand_and_object
 
-_OBJECT = np.array([0.45, 0.6, 0.85])
-_SKIN = np.array([0.90, 0.72, 0.60])
-
-
-def scene(hand_v: np.ndarray, hand_f: np.ndarray, obj_v: np.ndarray, obj_f: np.ndarray):
-    """Merged (vertices, faces, face colours) of a hand and an object."""
-    v = np.concatenate([hand_v, obj_v])
-    f = np.concatenate([hand_f, obj_f + len(hand_v)])
-    colours = np.concatenate([np.tile(_SKIN, (len(hand_f), 1)), np.tile(_OBJECT, (len(obj_f), 1))])
-    return v, f, colours
 
 
 def sequence_panels(grab_root: Path, model_path: Path, sequences: int, frames: int) -> list:
@@ -48,7 +39,7 @@ def sequence_panels(grab_root: Path, model_path: Path, sequences: int, frames: i
                             transl=torch.as_tensor(rec.transl[i:i + 1]))
             hv = out.vertices[0].numpy()
             ov = mesh.vertices @ rec.object_rotation[i].T + rec.object_translation[i]
-            panels.append((f"{rec.name} f{i}", *scene(hv, model.faces.numpy(), ov, mesh.faces)))
+            panels.append((f"{rec.name} f{i}", *hand_and_object(hv, model.faces.numpy(), ov, mesh.faces)))
         if len(seen) >= sequences:
             break
     return panels
@@ -68,7 +59,7 @@ def grasp_panels(obman_root: Path, model_path: Path, count: int) -> list:
         with torch.no_grad():
             out = model(torch.as_tensor(rec.global_orient), torch.as_tensor(rec.hand_pose),
                         betas=torch.as_tensor(rec.betas)[None], transl=torch.as_tensor(rec.transl))
-        panels.append((f"{rec.object_name} ({rec.side})", *scene(out.vertices[0].numpy(), model.faces.numpy(), ov, mesh.faces)))
+        panels.append((f"{rec.object_name} ({rec.side})", *hand_and_object(out.vertices[0].numpy(), model.faces.numpy(), ov, mesh.faces)))
     return panels
 
 
@@ -115,5 +106,5 @@ def obman_sequence_strip(root: Path, model_path: Path, index: int = 0, frames: i
     panels = []
     for k, i in enumerate(picks):
         ov = mesh.vertices @ rec.object_rotation[i].T + rec.object_translation[i]
-        panels.append((f"{rec.name} f{i}", *scene(out.vertices[k].numpy(), model.faces.numpy(), ov, mesh.faces)))
+        panels.append((f"{rec.name} f{i}", *hand_and_object(out.vertices[k].numpy(), model.faces.numpy(), ov, mesh.faces)))
     return panels
