@@ -125,6 +125,7 @@ stages:
     - ${hand.model_path}
     - data/sources/mocap.json
     params:
+    - parallel
     - data
     - hand.model_path
     - raw_mocap
@@ -176,6 +177,7 @@ stages:
     - data/objects
     - ${hand.model_path}
     params:
+    - parallel
     - hand.model_path
     - static_grasps
     outs:
@@ -229,6 +231,7 @@ stages:
     - ${hand.model_path}
     - data/sources/obman.json
     params:
+    - parallel
     - obman_seqs
     - hand.model_path
     outs:
@@ -280,6 +283,7 @@ stages:
     - ${hand.model_path}
     - data/sources/mocap.json
     params:
+    - parallel
     - data
     - hand.model_path
     - frames
@@ -328,6 +332,7 @@ stages:
     - data/frames
     - ${hand.model_path}
     params:
+    - parallel
     - hand.model_path
     - sensor.cube
     outs:
@@ -341,7 +346,9 @@ stages:
     - stages/train_init.py
     - model/__init__.py
     - model/dataset.py
+    - model/device.py
     - model/disp_net.py
+    - model/distributed.py
     - model/init_net.py
     - model/losses.py
     - model/model_inputs.py
@@ -406,7 +413,9 @@ stages:
     - stages/init_joints.py
     - model/__init__.py
     - model/dataset.py
+    - model/device.py
     - model/disp_net.py
+    - model/distributed.py
     - model/init_joints.py
     - model/init_net.py
     - model/losses.py
@@ -505,6 +514,7 @@ stages:
     - data/init_joints
     - ${hand.model_path}
     params:
+    - parallel
     - hand.model_path
     - sensor.sphere
     outs:
@@ -518,7 +528,9 @@ stages:
     - stages/train_disp.py
     - model/__init__.py
     - model/dataset.py
+    - model/device.py
     - model/disp_net.py
+    - model/distributed.py
     - model/init_net.py
     - model/losses.py
     - model/model_inputs.py
@@ -585,6 +597,7 @@ stages:
     - model/__init__.py
     - model/baseline.py
     - model/dataset.py
+    - model/device.py
     - model/disp_net.py
     - model/fit_mano.py
     - model/inference_params.py
@@ -658,6 +671,7 @@ stages:
     - model/__init__.py
     - model/baseline.py
     - model/dataset.py
+    - model/device.py
     - model/disp_net.py
     - model/fit_mano.py
     - model/inference_params.py
@@ -709,6 +723,7 @@ stages:
     - data/frames
     - ${hand.model_path}
     params:
+    - parallel
     - hand.model_path
     - fit_mano
     outs:
@@ -723,6 +738,7 @@ stages:
     - model/__init__.py
     - model/baseline.py
     - model/dataset.py
+    - model/device.py
     - model/disp_net.py
     - model/fit_mano.py
     - model/inference_params.py
@@ -781,6 +797,7 @@ stages:
     - data/frames
     - ${hand.model_path}
     params:
+    - parallel
     - hand.model_path
     - evaluate
     outs:

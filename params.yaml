@@ -1,5 +1,13 @@
 # Settings of every stage, grouped by stage. A stage depends only on the keys it reads.
 
+parallel:
+  # How the per-sequence stages (raw_mocap, static_grasps, obman_seqs, frames, cube, sphere,
+  # fit_mano, evaluate) fan out: process (each stage's `workers` processes on this machine) |
+  # ray (a Ray task per job over a Ray cluster's CPUs; pip install 'gears[ray]'; the data folder
+  # must be shared by the nodes). The outputs are the same bytes either way.
+  backend: process
+  ray_address: null       # ray: null = start a local Ray instance per stage | auto = this machine's cluster | ray://host:10001
+
 hand:
   # The MANO-format right-hand model every stage loads. Default: the open hand built by
   # the hand_model stage. To use the real MANO: point this at your MANO_RIGHT.pkl.
@@ -105,6 +113,7 @@ train_init:
   workers: 0               # DataLoader processes
   cache_segments: 1024     # decoded segments kept in memory (~60 KB each here; all of the default
                            # data's 565: reading them again each epoch took 13 of 33 s)
+  device: auto             # auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
 
 init_joints:
   train_mode: kfold        # none | noise | kfold: how the train split's joints are made test-like (chosen on val; docs/design.md)
@@ -112,6 +121,7 @@ init_joints:
   seed: 0
   chunk_frames: 512
   threads: 2
+  device: auto             # the initializer's passes (and the kfold trainings: train_init.device)
 
 train_disp:
   enabled: true            # false: no displacement network (Table 3: w/o displacement)
@@ -133,6 +143,7 @@ train_disp:
   threads: 2
   workers: 0
   cache_segments: 1024     # decoded segments kept in memory (~650 KB each at k = 64: 370 MB for all 565)
+  device: auto             # auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
 
 # Inference on the held-out splits (stages predict -> fit_mano -> evaluate; also `gears predict`).
 # The frame rate and sensor settings come from the model files (models/*.pt record what they were
@@ -146,6 +157,7 @@ predict:
   seed: 0                   # sphere-sensor sampling
   chunk_frames: 512
   threads: 1                # torch threads (1 is fastest on this loaded 2-core machine)
+  device: auto              # the networks' passes: auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
 
 fit_mano:
   iterations: 5             # L-BFGS outer steps (each up to 10 inner iterations)
@@ -158,6 +170,7 @@ fit_mano:
   penetration_steps: 2      # L-BFGS outer steps with the penetration term, after the joint fit
   threads: 1
   workers: 2                # processes (one object's segments each)
+  device: cpu               # the L-BFGS fits: cpu | cuda | auto (small per-segment problems: the CPU's processes)
 
 evaluate:
   splits: [val, test]       # held-out objects: val for every choice, test for the final results only

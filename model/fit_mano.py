@@ -143,7 +143,7 @@ def _solve_shape(model: JointModel, target: torch.Tensor, full_pose: torch.Tenso
     (1,S), transl (T,3)."""
     frames, n_betas = target.shape[0], model.joint_shapedirs.shape[-1]
     # joints at beta = 0 and at each unit beta, in one batched call
-    probes = torch.cat([target.new_zeros(1, n_betas), torch.eye(n_betas, dtype=target.dtype)])  # (S+1,S)
+    probes = torch.cat([target.new_zeros(1, n_betas), torch.eye(n_betas, dtype=target.dtype, device=target.device)])
     joints = posed_joints(model, probes.repeat_interleave(frames, 0), full_pose.repeat(n_betas + 1, 1),
                           target.new_zeros((n_betas + 1) * frames, 3)).reshape(n_betas + 1, frames, -1, 3)
     base = joints[0]  # (T,21,3)
@@ -152,7 +152,7 @@ def _solve_shape(model: JointModel, target: torch.Tensor, full_pose: torch.Tenso
     resid = (target - base) - (target - base).mean(1, keepdim=True)
     centred = basis - basis.mean(1, keepdim=True)
     a = centred.reshape(-1, n_betas)
-    lhs = a.T @ a + beta_weight_m2 * torch.eye(n_betas, dtype=target.dtype)
+    lhs = a.T @ a + beta_weight_m2 * torch.eye(n_betas, dtype=target.dtype, device=target.device)
     betas = torch.linalg.solve(lhs, a.T @ resid.reshape(-1))[None]
     transl = (target - base - (basis @ betas[0])).mean(1)
     return betas, transl
@@ -221,7 +221,7 @@ class _VertexSubset:
 def _penetration_grid(obj: ObjectTrack, local_vertices: torch.Tensor) -> DistanceGrid | None:
     """The object's distance grid over the box where the hand's vertices (T,V,3, object
     frame) come within ``REACH`` of the object's box; None when they never do."""
-    verts = local_vertices.detach().double().reshape(-1, 3).numpy()
+    verts = local_vertices.detach().double().reshape(-1, 3).cpu().numpy()
     margin = 2 * GRID_PITCH
     lo = np.maximum(verts.min(0) - REACH, obj.bounds[0] - margin)
     hi = np.minimum(verts.max(0) + REACH, obj.bounds[1] + margin)
@@ -283,8 +283,8 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
     for _ in range(iterations):
         opt.step(closure)
     if obj is not None and weights.penetration > 0 and penetration_steps > 0:
-        rot = torch.as_tensor(obj.rotations, dtype=dtype)
-        trans = torch.as_tensor(obj.translations, dtype=dtype)
+        rot = torch.as_tensor(obj.rotations, dtype=dtype, device=target.device)
+        trans = torch.as_tensor(obj.translations, dtype=dtype, device=target.device)
         def local_vertices() -> torch.Tensor:
             with torch.no_grad():
                 return to_object_frame(hand(params[1], params[2], params[0].expand(frames, -1), params[3]).vertices,

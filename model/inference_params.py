@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from model.device import check_device
 from model.fit_mano import FitWeights
 from pipeline.params import dataclass_params
 
@@ -18,7 +19,7 @@ class FitParams:
     penetration weights (see :mod:`model.fit_mano`), penetration_steps (L-BFGS steps with
     the penetration term, after the joint fit), threads (torch, set by the caller) and workers
     (processes of the ``fit_mano`` stage, one object's segments each; ``gears predict`` fits
-    in-process)."""
+    in-process); device: the fits' (cpu | cuda | auto, :func:`model.device.resolve_device`)."""
 
     iterations: int = 5
     betas: float = 1000.0
@@ -29,6 +30,10 @@ class FitParams:
     penetration_steps: int = 2
     threads: int = 1
     workers: int = 2
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        check_device(self.device, "fit_mano")
 
     @property
     def weights(self) -> FitWeights:
@@ -41,7 +46,7 @@ class PredictParams:
     network's windows, frames; a window longer than its max_frames is cut to it),
     refine_iterations (extra re-sense + displacement rounds: the paper's "iterative"
     ablation; 0 = its default), seed (sensor sampling), chunk_frames (frames per initializer
-    pass), threads."""
+    pass), threads, device (the networks': auto | cpu | cuda)."""
 
     splits: tuple[str, ...] = ("test", "val")
     window: int = 30
@@ -50,6 +55,10 @@ class PredictParams:
     seed: int = 0
     chunk_frames: int = 512
     threads: int = 1
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        check_device(self.device, "predict")
 
 
 @dataclass(frozen=True)

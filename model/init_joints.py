@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from model.dataset import WindowDataset
+from model.device import check_device
 from pipeline.data.feature_cache import init_joints_table, read_row_group, write_row_groups
 from pipeline.data.frames import sequence_seed
 
@@ -37,15 +38,17 @@ TRAIN_MODES = ("noise", "kfold", "none")
 @dataclass(frozen=True)
 class InitJointsParams:
     """params.yaml ``init_joints``: train_mode (noise | kfold | none), folds (kfold), seed
-    (noise), chunk_frames (frames per forward pass), threads (torch)."""
+    (noise), chunk_frames (frames per forward pass), threads (torch), device (auto | cpu | cuda)."""
 
     train_mode: str = "kfold"
     folds: int = 2
     seed: int = 0
     chunk_frames: int = 512
     threads: int = 2
+    device: str = "auto"
 
     def __post_init__(self) -> None:
+        check_device(self.device, "init_joints")
         if self.train_mode not in TRAIN_MODES:
             raise ValueError(f"init_joints.train_mode must be one of {', '.join(TRAIN_MODES)}, got {self.train_mode!r}")
         if self.train_mode == "kfold" and self.folds < 2:
@@ -63,14 +66,17 @@ class NoiseModel:
 
 def predict_segment(model: torch.nn.Module, dataset: WindowDataset, i: int, chunk_frames: int = 512) -> np.ndarray:
     """The initializer's joints (T,21,3) float32 (wrist frame, metres) for every frame of
-    segment ``i`` of ``dataset`` (a dataset with the cube), ``chunk_frames`` at a time."""
+    segment ``i`` of ``dataset`` (a dataset with the cube), ``chunk_frames`` at a time, on
+    the model's device."""
     n = int(dataset.sequences["frames"].iloc[i])
     out = []
     model.eval()
+    dev = next(model.parameters()).device
     with torch.no_grad():
         for start in range(0, n, chunk_frames):
             item = dataset.segment_item(i, start, min(chunk_frames, n - start))
-            out.append(model(item["traj"][None], item["cube"][None], item["cube_valid"][None])[0].numpy())
+            x = [item[k][None].to(dev) for k in ("traj", "cube", "cube_valid")]
+            out.append(model(*x)[0].cpu().numpy())
     return np.concatenate(out).astype(np.float32)
 
 

@@ -25,13 +25,14 @@ class NetworkJoints:
 def run_init_net(net: JointInitNet, traj_feature: np.ndarray, cube: np.ndarray, valid: np.ndarray,
                  chunk_frames: int = 512) -> np.ndarray:
     """Initialized joints (T,21,3) float32, wrist frame, from traj (T,252), cube (T,N,6),
-    valid (T,); the network is per frame, run ``chunk_frames`` at a time."""
+    valid (T,); the network is per frame, run ``chunk_frames`` at a time on its device."""
     out = []
+    dev = next(net.parameters()).device
     with torch.no_grad():
         for a in range(0, len(traj_feature), chunk_frames):
             sl = slice(a, a + chunk_frames)
-            out.append(net(torch.as_tensor(traj_feature[sl])[None], torch.as_tensor(cube[sl])[None],
-                           torch.as_tensor(valid[sl])[None])[0].numpy())
+            x = (torch.as_tensor(v[sl])[None].to(dev) for v in (traj_feature, cube, valid))
+            out.append(net(*x)[0].cpu().numpy())
     return np.concatenate(out).astype(np.float32)
 
 
@@ -48,20 +49,20 @@ def run_disp_net(net: JointDisplacementNet, init_joints: np.ndarray, sphere: np.
                  window: int = 30, stride: int = 15, batch_windows: int = 8) -> np.ndarray:
     """Refined joints (T,21,3) float32, wrist frame: the network over windows of ``window``
     frames (cut to its max_frames) every ``stride``, each frame the mean of the windows
-    holding it. init_joints (T,21,3); sphere (T,21,K,6); mask (T,21,K)."""
+    holding it (run on the network's device). init_joints (T,21,3); sphere (T,21,K,6); mask (T,21,K)."""
     t = len(init_joints)
     window = min(window, int(net.positional.shape[0]))
     plan = window_plan(t, window, max(1, stride))
     total = np.zeros((t, 21, 3), np.float64)
     count = np.zeros(t, np.int64)
+    dev = next(net.parameters()).device
     with torch.no_grad():
         for b in range(0, len(plan), batch_windows):
             group = plan[b: b + batch_windows]
             length = group[0][1]
             sl = [slice(s, s + length) for s, _ in group]
-            out = net(torch.as_tensor(np.stack([init_joints[x] for x in sl])),
-                      torch.as_tensor(np.stack([sphere[x] for x in sl])),
-                      torch.as_tensor(np.stack([mask[x] for x in sl]))).joints.numpy()
+            out = net(*(torch.as_tensor(np.stack([a[x] for x in sl])).to(dev)
+                        for a in (init_joints, sphere, mask))).joints.cpu().numpy()
             for x, joints in zip(sl, out):
                 total[x] += joints
                 count[x] += 1

@@ -47,7 +47,7 @@ from pipeline.data.mesh_file import read_mesh
 from pipeline.geometry.mirror import MIRROR, mirrored_mesh
 from pipeline.geometry.sensors import ObjectPoints, points_in_frame
 from pipeline.hand.layer import HandModel
-from pipeline.parallel import map_jobs
+from pipeline.parallel import ParallelParams, map_jobs
 
 log = logging.getLogger(__name__)
 NETWORK_VARIANTS = ("full", "init_only")
@@ -207,13 +207,13 @@ def object_groups(seqs: pd.DataFrame) -> list[list[int]]:
 
 
 def map_segment_groups(job: Callable[[list[int]], list[tuple]], seqs: pd.DataFrame, workers: int, desc: str,
-                       threads: int | None = None) -> list[tuple]:
+                       threads: int | None = None, parallel: ParallelParams = ParallelParams()) -> list[tuple]:
     """``job`` over the :func:`object_groups` of ``seqs`` (in ``workers`` processes with
-    ``threads`` torch threads each, see :func:`pipeline.parallel.map_jobs`) -> its
+    ``threads`` torch threads each, or on Ray: ``parallel``, see :func:`pipeline.parallel.map_jobs`) -> its
     per-segment results, tuples whose first item is the segment's row position, in segment
     order (the same whatever the number of workers)."""
     groups = object_groups(seqs)
-    done = map_jobs(job, groups, workers, desc, "segment", map(len, groups), torch_threads=threads)
+    done = map_jobs(job, groups, workers, desc, "segment", map(len, groups), torch_threads=threads, parallel=parallel)
     return sorted(done, key=lambda r: r[0])
 
 
@@ -263,16 +263,16 @@ class _FitJob:
 
 def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | Path, split: str,
               mean_pose: np.ndarray, out_path: str | Path, fit_params: FitParams = FitParams(),
-              workers: int = 1) -> pd.DataFrame:
+              workers: int = 1, parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
     """MANO fits (right ``hand``) of each network variant's joints, kept out of the segment's
     object by the penetration term (``fit_params.penetration``), plus the baseline (placed,
     not fitted), for every segment of ``split`` written to ``out_path``; returns rows of the
     fitted variants (variant, sequence, frames, fit_error_mm). ``workers`` > 1 fits the
-    objects' segment groups in that many processes (same file as with one)."""
+    objects' segment groups in that many processes, or on Ray (``parallel``; same file as with one)."""
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
     job = _FitJob(hand, frames_dir, Path(predictions_path), seqs, np.asarray(mean_pose), fit_params)
-    done = map_segment_groups(job, seqs, workers, f"fit_mano {split}", fit_params.threads)
+    done = map_segment_groups(job, seqs, workers, f"fit_mano {split}", fit_params.threads, parallel)
     write_row_groups(Path(out_path), [t for _, tables, _ in done for t in tables], "fits")
     return pd.DataFrame([s for _, _, stats in done for s in stats])
 

@@ -26,12 +26,15 @@ Units: metres, radians.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 import trimesh
 
+from model.device import resolve_device
 from model.disp_net import JointDisplacementNet, template_joints
 from model.fit_mano import FitResult, ObjectTrack, fit_mano
 from model.inference_params import FitParams, InferenceParams
@@ -54,9 +57,17 @@ from pipeline.hand.layer import HandModel
 def fit_hand(hand: HandModel, joints_world: np.ndarray, fit: FitParams = FitParams(),
              obj: ObjectTrack | None = None) -> FitResult:
     """MANO fit (one shape, per-frame pose) of ``hand`` to joints (T,21,3), metres; ``obj``:
-    the object in the same world, for the penetration term (``fit.penetration``)."""
-    return fit_mano(hand, torch.as_tensor(joints_world, dtype=hand.v_template.dtype), fit.weights,
-                    iterations=fit.iterations, obj=obj, penetration_steps=fit.penetration_steps)
+    the object in the same world, for the penetration term (``fit.penetration``). Runs on
+    ``fit.device``; the result's tensors are on the CPU."""
+    device = resolve_device(fit.device, "fit_mano")
+    if device.type != "cpu":
+        hand = copy.deepcopy(hand).to(device)
+    result = fit_mano(hand, torch.as_tensor(joints_world, dtype=hand.v_template.dtype), fit.weights,
+                      iterations=fit.iterations, obj=obj, penetration_steps=fit.penetration_steps)
+    if device.type == "cpu":
+        return result
+    return dataclasses.replace(result, **{f.name: getattr(result, f.name).cpu() for f in dataclasses.fields(result)
+                                          if isinstance(getattr(result, f.name), torch.Tensor)})
 
 
 @dataclass
@@ -99,7 +110,7 @@ class GearsPredictor:
         self.sensors, self.params = sensors, params
         if disp_net is not None:
             disp_net.eval()
-            self.template = disp_net.template_joints.double().numpy()
+            self.template = disp_net.template_joints.double().cpu().numpy()
         else:
             self.template = template_joints(hand).double().numpy()
         cube = sensors.cube

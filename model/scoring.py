@@ -27,6 +27,7 @@ from pipeline.data.feature_cache import CacheError
 from pipeline.evaluation.metrics import CIOU_FRAME_SET, IV_PITCH, ObjectGeometry, evaluate_sequence
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import HandModelData
+from pipeline.parallel import ParallelParams
 from pipeline.hand.render import render_meshes
 
 METRIC_KEYS = ("mpjpe_mm", "mpjpe20_mm", "pd_mm", "iv_cm3", "ciou_pct")
@@ -85,15 +86,15 @@ class _ScoreJob:
 
 def score_split(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path, split: str = "test",
                 iv_pitch: float = IV_PITCH, variants: tuple[str, ...] = VARIANTS, workers: int = 1,
-                threads: int = 1) -> pd.DataFrame:
+                threads: int = 1, parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
     """Per (variant, segment): object, frames and the per-frame metric arrays
     (``<metric>_per_frame``) of :func:`evaluate_sequence`, plus the segment means; rows in
     segment order. ``workers`` > 1 scores the objects' segment groups in that many
-    processes (``threads`` torch threads each); the rows are the same."""
+    processes (``threads`` torch threads each), or on Ray (``parallel``); the rows are the same."""
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
     job = _ScoreJob(hand_data, frames_dir, Path(fits_path), seqs, iv_pitch, tuple(variants))
-    done = map_segment_groups(job, seqs, workers, f"evaluate {split}", threads)
+    done = map_segment_groups(job, seqs, workers, f"evaluate {split}", threads, parallel)
     return pd.DataFrame([row for _, rows in done for row in rows])
 
 

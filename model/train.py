@@ -6,14 +6,20 @@ index), tqdm progress, and after every epoch an atomically written checkpoint ho
 model, optimizer, scheduler, every RNG state the loop draws from, the epoch and the metric
 history. A run killed after epoch k and started again with the same arguments continues
 from epoch k+1 and reaches bit-identical weights to an uninterrupted run.
+
+Under torchrun (WORLD_SIZE > 1) the same loop runs data-parallel (:mod:`model.distributed`):
+DistributedDataParallel, each rank a shard of every single-process batch, the losses summed
+over the ranks; rank 0 alone writes the checkpoint and the DVCLive logs. A single process
+runs exactly the loop it ran before.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
-
 import dataclasses
 import hashlib
+import inspect
 import logging
 import random
 import time
@@ -24,9 +30,11 @@ from typing import Callable
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import DataLoader, Dataset
+from torch.nn.parallel import DistributedDataParallel
+from torch.utils.data import BatchSampler, DataLoader, Dataset, RandomSampler
 from tqdm import tqdm
 
+from model import distributed
 from model.model_io import torch_bytes
 from pipeline.atomic import atomic_write_bytes
 from pipeline.errors import UserError
@@ -131,7 +139,10 @@ def _load_checkpoint(path: Path) -> dict:
         raise CheckpointError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc}); delete it to start over") from None
 
 
-def _mean_loss(model: nn.Module, loader: DataLoader, loss_fn: LossFn, device: torch.device) -> float:
+def _mean_loss(model: nn.Module, loader: DataLoader, loss_fn: LossFn, device: torch.device,
+               world: distributed.World = distributed.World()) -> float:
+    """The mean of the batch losses weighted by batch size; over the ranks' shards (a
+    :func:`_val_loader` each) when ``world`` is distributed."""
     model.eval()
     total, count = 0.0, 0
     with torch.no_grad():
@@ -141,7 +152,42 @@ def _mean_loss(model: nn.Module, loader: DataLoader, loss_fn: LossFn, device: to
             total += float(loss_fn(model, batch)) * size
             count += size
     model.train()
+    if world.distributed:
+        total, count = distributed.all_sum([total, count], device)
     return total / max(count, 1)
+
+
+def _ddp(model: nn.Module, device: torch.device) -> DistributedDataParallel:
+    """``model`` wrapped for data-parallel training: find_unused_parameters because some
+    configurations never use some parameters (the displacement net without its sensor);
+    the buffers (constants: encodings, templates) are not re-sent every step."""
+    sync = "forward_sync_buffers" if "forward_sync_buffers" in inspect.signature(DistributedDataParallel).parameters \
+        else "broadcast_buffers"
+    return DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None,
+                                   find_unused_parameters=True, **{sync: False})
+
+
+def _train_loader(dataset: Dataset, config: TrainConfig, generator: torch.Generator,
+                  world: distributed.World) -> DataLoader:
+    """The shuffled batches; under DDP this rank's shards of the very batches the single
+    process draws (the same generator, the same draws: :class:`model.distributed.ShardedBatchSampler`)."""
+    if not world.distributed:
+        return DataLoader(dataset, batch_size=config.batch_size, shuffle=True, generator=generator,
+                          num_workers=config.num_workers)
+    batches = BatchSampler(RandomSampler(dataset, generator=generator), config.batch_size, drop_last=False)
+    return DataLoader(dataset, batch_sampler=distributed.ShardedBatchSampler(batches, world), generator=generator,
+                      num_workers=config.num_workers)
+
+
+def _val_loader(dataset: Dataset, config: TrainConfig, world: distributed.World) -> DataLoader:
+    generator = torch.Generator().manual_seed(config.seed)
+    if not world.distributed:
+        return DataLoader(dataset, batch_size=config.batch_size, shuffle=False, generator=generator,
+                          num_workers=config.num_workers)
+    b = distributed.shard_bounds(len(dataset), world.size)  # this rank's contiguous part of the val set
+    part = torch.utils.data.Subset(dataset, range(b[world.rank], b[world.rank + 1]))
+    return DataLoader(part, batch_size=config.batch_size, shuffle=False, generator=generator,
+                      num_workers=config.num_workers)
 
 
 def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConfig, out_dir: str | Path,
@@ -155,52 +201,63 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
     ``live_dir`` (default ``out_dir/live``). An existing checkpoint with the same settings
     is resumed; one with different settings or code is set aside (logged) and training starts
     over. ``data_tag`` (e.g. a hash of the cache files) is part of those settings, so a checkpoint
-    of other data is never resumed.
+    of other data is never resumed. Under torchrun: data-parallel (module docstring). The
+    returned model is on the CPU.
     """
     out_dir = Path(out_dir)
     live_dir = Path(live_dir) if live_dir is not None else out_dir / "live"
     ckpt_path = out_dir / "checkpoint.pt"
     device = torch.device(config.device)
+    world = distributed.env_world()
+    if world.distributed:
+        device = distributed.join(world, device)
     model.to(device).train()
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingWarmRestarts(optimizer, T_0=config.t0, eta_min=config.eta_min)
     generator = torch.Generator().manual_seed(config.seed)
-    loader = DataLoader(dataset, batch_size=config.batch_size, shuffle=True, generator=generator,
-                        num_workers=config.num_workers)
-    val_loader = None
-    if val_dataset is not None:
-        val_loader = DataLoader(val_dataset, batch_size=config.batch_size, shuffle=False,
-                                generator=torch.Generator().manual_seed(config.seed),
-                                num_workers=config.num_workers)
+    loader = _train_loader(dataset, config, generator, world)
+    val_loader = None if val_dataset is None else _val_loader(val_dataset, config, world)
     key = _resume_key(config, model, data_tag)
     start, history = 0, []
     best = None  # (val loss, epoch, state dict) of the best weights so far when select_best
-    if ckpt_path.is_file():
+    ckpt = None
+    if world.main and ckpt_path.is_file():
         ckpt = _load_checkpoint(ckpt_path)
-        if ckpt.get("key") == key:
-            model.load_state_dict(ckpt["model"])
-            optimizer.load_state_dict(ckpt["optimizer"])
-            scheduler.load_state_dict(ckpt["scheduler"])
-            _set_rng_state(ckpt["rng"], generator)
-            start, history = ckpt["epoch"] + 1, list(ckpt["history"])
-            best = ckpt.get("best")
-            log.info("resuming %s after epoch %d", ckpt_path, ckpt["epoch"])
-        else:
+        if ckpt.get("key") != key:
             log.warning("%s was written with other settings; starting over", ckpt_path)
             ckpt_path.replace(ckpt_path.with_suffix(".stale.pt"))
+            ckpt = None
+    if world.distributed:  # rank 0's checkpoint (or none) on every rank: no shared disk needed
+        shared = [ckpt]
+        torch.distributed.broadcast_object_list(shared, src=0)
+        ckpt = shared[0]
+    if ckpt is not None:
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        scheduler.load_state_dict(ckpt["scheduler"])
+        ranks = ckpt.get("rank_rng")
+        _set_rng_state(ranks[world.rank] if ranks and len(ranks) == world.size else ckpt["rng"], generator)
+        start, history = ckpt["epoch"] + 1, list(ckpt["history"])
+        best = ckpt.get("best")
+        log.info("resuming %s after epoch %d", ckpt_path, ckpt["epoch"])
+    net = model if not world.distributed else _ddp(model, device)
 
     if config.select_best and val_loader is not None and best is None:
         # the starting weights are a candidate too: training must beat them on unseen data
-        best = (_mean_loss(model, val_loader, loss_fn, device), -1, copy.deepcopy(model.state_dict()))
+        best = (_mean_loss(model, val_loader, loss_fn, device, world), -1, copy.deepcopy(model.state_dict()))
 
     from dvclive import Live  # imported here: dvclive is slow to import and only training needs it
 
-    with Live(str(live_dir), resume=start > 0, dvcyaml=False, save_dvc_exp=False) as live:
+    logs = Live(str(live_dir), resume=start > 0, dvcyaml=False, save_dvc_exp=False) if world.main \
+        else contextlib.nullcontext()
+    with logs as live:
         # epochs checkpointed but not yet logged (killed between the two) are logged now
-        logged = live.summary.get("step", -1) if start > 0 else -1
-        live.step = min(logged + 1, start)
-        for epoch in range(live.step, start):
-            _log_epoch(live, history[epoch])
+        if live is not None:
+            logged = live.summary.get("step", -1) if start > 0 else -1
+            live.step = min(logged + 1, start)
+            for epoch in range(live.step, start):
+                _log_epoch(live, history[epoch])
+        progress = progress and world.main
         epochs = tqdm(range(start, config.epochs), desc=f"train {type(model).__name__}", unit="epoch",
                       disable=not progress, initial=start, total=config.epochs)
         for epoch in epochs:
@@ -209,20 +266,34 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
             for batch in tqdm(loader, desc=f"epoch {epoch}", unit="batch", leave=False, disable=not progress):
                 batch = _to_device(batch, device)
                 optimizer.zero_grad(set_to_none=True)
-                loss = loss_fn(model, batch)
-                loss.backward()
+                loss = loss_fn(net, batch)
+                if world.distributed:  # this shard's part of the global batch mean (model.distributed)
+                    size = min(config.batch_size, len(dataset) - batches * config.batch_size)
+                    weight = distributed.shard_weight(size, world)
+                    (loss * weight).backward()
+                    total += float(loss.detach()) * weight / world.size
+                else:
+                    loss.backward()
+                    total += float(loss.detach())
                 optimizer.step()
-                total += float(loss.detach())
                 batches += 1
+            if world.distributed:
+                total = distributed.all_sum([total], device)[0]
             metrics = {"epoch": epoch, "train/loss": total / max(batches, 1), "lr": scheduler.get_last_lr()[0]}
             scheduler.step()
             if val_loader is not None:
-                metrics["val/loss"] = _mean_loss(model, val_loader, loss_fn, device)
+                metrics["val/loss"] = _mean_loss(model, val_loader, loss_fn, device, world)
                 if config.select_best and metrics["val/loss"] < best[0]:
                     best = (metrics["val/loss"], epoch, copy.deepcopy(model.state_dict()))
             history.append(metrics)
-            _save_checkpoint(ckpt_path, model, optimizer, scheduler, generator, epoch, history, key, best)
-            _log_epoch(live, metrics)
+            rank_rng = None
+            if world.distributed:  # every rank's RNG states, so a resumed run draws what each rank would have
+                rank_rng = [None] * world.size
+                torch.distributed.all_gather_object(rank_rng, _rng_state(generator))
+            if world.main:
+                _save_checkpoint(ckpt_path, model, optimizer, scheduler, generator, epoch, history, key, best,
+                                 rank_rng)
+                _log_epoch(live, metrics)
             epochs.set_postfix(loss=f"{metrics['train/loss']:.3g}")
             log.info("epoch %d: %s (%.1f s)", epoch,
                      ", ".join(f"{k} {v:.4g}" for k, v in metrics.items() if k != "epoch"),
@@ -230,7 +301,7 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
     if best is not None:
         model.load_state_dict(best[2])
         log.info("kept the weights of %s (val/loss %.4g)", "the start" if best[1] < 0 else f"epoch {best[1]}", best[0])
-    model.eval()
+    model.eval().to("cpu")
     return TrainResult(model, history, None if best is None else best[1])
 
 
@@ -242,8 +313,10 @@ def _log_epoch(live, metrics: dict) -> None:
 
 
 def _save_checkpoint(path: Path, model: nn.Module, optimizer, scheduler, generator: torch.Generator,
-                     epoch: int, history: list[dict], key: dict, best=None) -> None:
+                     epoch: int, history: list[dict], key: dict, best=None, rank_rng: list | None = None) -> None:
     record = {"epoch": epoch, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
               "scheduler": scheduler.state_dict(), "rng": _rng_state(generator), "history": history, "key": key,
               "best": best}
+    if rank_rng is not None:
+        record["rank_rng"] = rank_rng
     atomic_write_bytes(path, torch_bytes(record))

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping
 
+from model.device import resolve_device
 from model.inference_params import inference_params
 from model.model_inputs import check_hand, check_params, sensor_settings
 from model.model_io import ModelFileError, load_model
@@ -24,8 +25,11 @@ def load_predictor(init_path: str | Path, disp_path: str | Path, hand_path: str 
     recorded (frames.fps, sensor.cube.*, sensor.sphere.radius / k, train_init.cube_points)
     must agree with the model, and the hand file (given by ``hand_source``) must be the
     one the networks were trained with: else a :class:`model.model_inputs.ModelSettingsError`
-    naming both values. A missing model file is a :class:`ModelFileError` naming it."""
+    naming both values. A missing model file is a :class:`ModelFileError` naming it. The
+    networks are moved to ``predict.device``."""
     inference = inference_params(params)  # a bad predict / fit_mano section is reported first
+    device = resolve_device(inference.predict.device, "predict", params_source)
+    resolve_device(inference.fit.device, "fit_mano", params_source)
     saved = []
     for path in (Path(init_path), Path(disp_path)):
         if not path.is_file():
@@ -38,4 +42,4 @@ def load_predictor(init_path: str | Path, disp_path: str | Path, hand_path: str 
         params["sensor"]["cube"]["center"] is None
     check_params(params, params_source, models, rest_cube_center(hand_path) if center_null else None)
     settings = sensor_settings((str(init.path), init.inputs), (str(disp.path), disp.inputs))
-    return GearsPredictor(init.net, disp.net, load_hand_model(hand_path), settings, inference)
+    return GearsPredictor(init.net.to(device), disp.net.to(device), load_hand_model(hand_path), settings, inference)

@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 import torch
 
 from model.dataset import WindowDataset
+from model.device import check_device, resolve_device
 from model.disp_net import JointDisplacementNet
 from model.init_net import JointInitNet
 from model.losses import DISP_LOSSES, disp_batch_loss, init_batch_loss
@@ -34,7 +35,8 @@ class InitTrainParams:
     """params.yaml ``train_init``. Published: epochs 500, batch 16, lr 5e-4, t0 50,
     eta_min 5e-5, cube_points 2000, profile "paper". threads: torch intra-op threads;
     workers: DataLoader processes (0: in the training process); cache_segments: decoded
-    segments each dataset keeps (see :class:`model.dataset.WindowDataset`)."""
+    segments each dataset keeps (see :class:`model.dataset.WindowDataset`); device: auto | cpu |
+    cuda (:func:`model.device.resolve_device`)."""
 
     profile: str = "default"
     epochs: int = 10
@@ -50,7 +52,11 @@ class InitTrainParams:
     threads: int = 2
     workers: int = 0
     cache_segments: int = 1024
+    device: str = "auto"
     select_best: bool = False    # keep the lowest-val-loss weights instead of the last
+
+    def __post_init__(self) -> None:
+        check_device(self.device, "train_init")
 
 
 @dataclass(frozen=True)
@@ -78,12 +84,18 @@ class DispTrainParams:
     threads: int = 2
     workers: int = 0
     cache_segments: int = 1024
+    device: str = "auto"
+
+    def __post_init__(self) -> None:
+        check_device(self.device, "train_disp")
 
 
 def train_config(params: InitTrainParams | DispTrainParams) -> TrainConfig:
+    """The loop's settings of a training section, its device resolved (``cpu`` or ``cuda``)."""
+    name = "train_init" if isinstance(params, InitTrainParams) else "train_disp"
     return TrainConfig(epochs=params.epochs, batch_size=params.batch_size, lr=params.lr, t0=params.t0,
                        eta_min=params.eta_min, seed=params.seed, num_workers=params.workers,
-                       select_best=params.select_best)
+                       device=resolve_device(params.device, name).type, select_best=params.select_best)
 
 
 def cache_fingerprint(*dirs: str | Path) -> str:
@@ -210,8 +222,10 @@ def window_mpjpe(disp_model: JointDisplacementNet, dataset: WindowDataset, batch
     total = np.zeros(2)
     count = 0
     disp_model.eval()
+    dev = next(disp_model.parameters()).device
     with torch.no_grad():
         for batch in loader:
+            batch = {k: v.to(dev) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             out = disp_model(batch["init_joints"], batch["sphere"], batch["sphere_mask"]).joints
             for i, pred in enumerate((batch["init_joints"], out)):
                 total[i] += float((pred - batch["joints"]).norm(dim=-1).sum())

@@ -1,11 +1,54 @@
-"""Fanning work out over processes with a progress bar."""
+"""Fanning work out over processes with a progress bar: the one fan-out of the per-sequence
+stages (synthesis, frames, sensors, fitting, evaluation).
+
+Two backends (params.yaml ``parallel``, :class:`ParallelParams`): ``process`` (a pool of
+``workers`` spawned processes on this machine, or in-process) and ``ray`` (one Ray task per
+job, on a local Ray instance or a cluster; the optional extra ``pip install 'gears[ray]'``).
+Callers sort the results, so every backend writes the same bytes.
+"""
 
 from __future__ import annotations
 
+import importlib.util
+import logging
 import multiprocessing as mp
-from typing import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Sequence
 
 from tqdm import tqdm
+
+from pipeline.errors import UserError
+from pipeline.params import dataclass_params
+
+BACKENDS = ("process", "ray")
+RAY_MISSING = "parallel.backend is ray but ray is not installed: pip install 'gears[ray]'"
+
+
+class ParallelError(UserError, RuntimeError):
+    """The ray backend asked for without ray installed."""
+
+
+@dataclass(frozen=True)
+class ParallelParams:
+    """params.yaml ``parallel``: backend (``process``: each stage's ``workers`` spawned
+    processes on this machine | ``ray``: every job a Ray task, as many at once as the Ray
+    cluster has CPUs; a stage's ``workers`` is then not used); ray_address (``ray``: null
+    starts a local Ray instance for the stage and stops it after, ``auto`` joins the cluster
+    this machine belongs to, ``ray://host:10001`` a remote one)."""
+
+    backend: str = "process"
+    ray_address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ValueError(f"parallel.backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
+        if self.backend == "ray" and importlib.util.find_spec("ray") is None:
+            raise ValueError(RAY_MISSING)
+
+
+def parallel_params(params: dict[str, Any], source: str = "params.yaml") -> ParallelParams:
+    """The ``parallel`` section of a params.yaml dict (the defaults when it has none)."""
+    return dataclass_params(ParallelParams, params.get("parallel") or {}, "parallel", source)
 
 
 def _set_torch_threads(threads: int) -> None:
@@ -15,13 +58,17 @@ def _set_torch_threads(threads: int) -> None:
 
 
 def map_jobs(work: Callable[[object], list], jobs: Sequence, workers: int, desc: str, unit: str,
-             sizes: Iterable[int], torch_threads: int | None = None) -> list:
+             sizes: Iterable[int], torch_threads: int | None = None,
+             parallel: ParallelParams = ParallelParams()) -> list:
     """Concatenated results of ``work(job)`` (each a list) over jobs, in ``workers``
-    spawned processes (in-process when workers <= 1). ``sizes``: items each job yields,
-    for the progress bar. ``torch_threads``: torch's thread count in each worker process
-    (the caller's own setting is left alone in-process). Results come in completion order;
+    spawned processes (in-process when workers <= 1), or as Ray tasks with
+    ``parallel.backend`` ray (:func:`_map_ray`). ``sizes``: items each job yields, for the
+    progress bar. ``torch_threads``: torch's thread count in each worker process (the
+    caller's own setting is left alone in-process). Results come in completion order;
     callers sort them."""
     sizes = list(sizes)
+    if parallel.backend == "ray":
+        return _map_ray(work, jobs, sizes, desc, unit, torch_threads, parallel.ray_address)
     rows: list = []
     with tqdm(total=sum(sizes), desc=desc, unit=unit) as bar:
         if workers <= 1:
@@ -35,3 +82,38 @@ def map_jobs(work: Callable[[object], list], jobs: Sequence, workers: int, desc:
                     rows += res
                     bar.update(len(res))
     return rows
+
+
+def _ray_task(work: Callable[[object], list], job: object, torch_threads: int | None) -> list:
+    if torch_threads:
+        _set_torch_threads(torch_threads)
+    return work(job)
+
+
+def _map_ray(work: Callable[[object], list], jobs: Sequence, sizes: list[int], desc: str, unit: str,
+             torch_threads: int | None, address: str | None) -> list:
+    """:func:`map_jobs` on Ray: one task per job (``torch_threads`` CPUs each, 1 when None),
+    on the running Ray instance if there is one (it is left running), else on the one
+    ``ray.init(address)`` starts or joins (shut down after)."""
+    try:
+        import ray
+    except ImportError:
+        raise ParallelError(RAY_MISSING) from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, logging_level=logging.WARNING)
+    try:
+        task = ray.remote(num_cpus=torch_threads or 1)(_ray_task)
+        shared = ray.put(work)  # the work object (contexts, tables) sent once, not once per job
+        pending = {task.remote(shared, job, torch_threads): size for job, size in zip(jobs, sizes)}
+        rows: list = []
+        with tqdm(total=sum(sizes), desc=desc, unit=unit) as bar:
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    rows += ray.get(ref)
+                    bar.update(pending.pop(ref))
+        return rows
+    finally:
+        if started:
+            ray.shutdown()

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from pipeline.data.sensor_cache import CubeParams, build_cube, rest_cube_center
+from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
@@ -29,7 +30,7 @@ def cube_params(params: dict) -> CubeParams:
 
 def run(params: dict, timings: dict) -> dict:
     cfg = cube_params(params)
-    stats = build_cube(FRAMES_DIR, OUT_DIR, cfg)
+    stats = build_cube(FRAMES_DIR, OUT_DIR, cfg, parallel_params(params))
     files = list(OUT_DIR.rglob("part-0.parquet"))
     frames = int(stats["frames"].sum())
     summary = {"frames": frames, "segments": int(len(stats)), "valid_fraction": round(float(stats["valid"].sum() / frames), 4),

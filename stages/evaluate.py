@@ -22,6 +22,7 @@ import torch
 from model.scoring import render_sequences, score_split, summary
 from pipeline.atomic import atomic_dir
 from pipeline.hand.model_file import read_hand_model
+from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
 from stages.stage import run_stage
 
@@ -47,6 +48,7 @@ class EvaluateParams:
 
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(EvaluateParams, section(params, "evaluate"), "evaluate")
+    parallel = parallel_params(params)
     torch.set_num_threads(cfg.threads)
     hand_data = read_hand_model(hand_model_path(params))
     if not cfg.splits or len(set(cfg.splits)) != len(cfg.splits):
@@ -57,7 +59,7 @@ def run(params: dict, timings: dict) -> dict:
             t0 = time.perf_counter()
             fits = FITS_DIR / f"{split}.parquet"
             scores = score_split(hand_data, FRAMES_DIR, fits, split, cfg.iv_pitch, workers=cfg.workers,
-                                 threads=cfg.threads)
+                                 threads=cfg.threads, parallel=parallel)
             out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
             (plots / split).mkdir()
             render_sequences(hand_data, FRAMES_DIR, fits, plots / split, split, cfg.render_sequences,

@@ -17,11 +17,13 @@ from pathlib import Path
 
 import torch
 
+from model.device import resolve_device
 from model.inference_params import inference_params
 from model.predictions import check_predictions_hand, fit_split, mean_train_pose
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import CacheError
 from pipeline.hand.layer import load_hand_model
+from pipeline.parallel import parallel_params
 from pipeline.params import hand_model_path
 from stages.stage import run_stage
 
@@ -33,6 +35,8 @@ METRICS = Path("metrics/fit_mano.json")
 
 def run(params: dict, timings: dict) -> dict:
     fit = inference_params(params).fit
+    parallel = parallel_params(params)
+    resolve_device(fit.device, "fit_mano")  # cuda without a GPU is refused here, before the workers start
     torch.set_num_threads(fit.threads)
     hand_path = hand_model_path(params)
     hand = load_hand_model(hand_path)
@@ -47,7 +51,7 @@ def run(params: dict, timings: dict) -> dict:
         for split in splits:
             t0 = time.perf_counter()
             stats = fit_split(hand, FRAMES_DIR, PRED_DIR / f"{split}.parquet", split, mean_pose,
-                              tmp / f"{split}.parquet", fit, workers=fit.workers)
+                              tmp / f"{split}.parquet", fit, workers=fit.workers, parallel=parallel)
             summary[split] = {v: round(float((g["fit_error_mm"] * g["frames"]).sum() / g["frames"].sum()), 3)
                               for v, g in stats.groupby("variant")}
             timings[split] = round(time.perf_counter() - t0, 1)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
+from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
 from stages.stage import run_stage
 
@@ -38,7 +39,7 @@ def run(params: dict, timings: dict) -> dict:
     roots = {mocap_root(data): "mocap", **{r: "obman" for r in obman_roots}}
     table = build_frames(roots, hand_model_path(params), OUT_DIR,
                          frame_params, workers, skip_bad=bool(data.get("skip_bad", False)),
-                         smplx_model_dir=data.get("smplx_model_dir"))
+                         smplx_model_dir=data.get("smplx_model_dir"), parallel=parallel_params(params))
     summary = {"segments": int(len(table)), "frames": int(table["frames"].sum()),
                "per_split": {k: int(v) for k, v in table.groupby("split")["frames"].sum().items()},
                "segments_per_split": {k: int(v) for k, v in table["split"].value_counts().items()},

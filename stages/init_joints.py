@@ -19,6 +19,7 @@ import torch
 from tqdm import tqdm
 
 from model.dataset import WindowDataset
+from model.device import resolve_device
 from model.init_joints import (InitJointsParams, add_noise, calibrate_noise, ground_truth, kfold_groups, mpjpe_mm,
                                predict_segment, write_init_joints)
 from model.model_inputs import check_cube_cache, check_params, sensor_settings
@@ -41,10 +42,11 @@ def run(params: dict, timings: dict) -> dict:
     train_cfg = dataclass_params(InitTrainParams, section(params, "train_init"), "train_init")
     cfg = dataclass_params(InitJointsParams, section(params, "init_joints"), "init_joints")
     torch.set_num_threads(cfg.threads)
+    device = resolve_device(cfg.device, "init_joints")
     saved = load_model(MODEL)    # refuse a model trained on other cube points or other caches than it is fed
     check_params({"train_init": {"cube_points": train_cfg.cube_points}}, "params.yaml", {str(MODEL): saved.inputs})
     check_cube_cache(FRAMES_DIR, CUBE_DIR, sensor_settings((str(MODEL), saved.inputs), None), str(MODEL))
-    model = saved.net
+    model = saved.net.to(device)
     splits = tuple(sorted(read_sequences(FRAMES_DIR)["split"].unique()))
     ds = WindowDataset(FRAMES_DIR, CUBE_DIR, splits, include_synthetic=True, cube_points=train_cfg.cube_points)
     seqs = ds.sequences
@@ -71,6 +73,7 @@ def run(params: dict, timings: dict) -> dict:
             rest = tuple(o for o in objects if o not in group)
             log.info("fold %d/%d: predicting %s", f + 1, cfg.folds, ", ".join(group))
             fold_model = train_init_net(FRAMES_DIR, CUBE_DIR, train_cfg, RUN_DIR / f"fold{f}", objects=rest).model
+            fold_model.to(device)
             torch.set_num_threads(cfg.threads)
             for i in np.flatnonzero((seqs["split"] == "train") & seqs["object"].isin(group)):
                 stored[names[i]] = predict_segment(fold_model, ds, int(i), cfg.chunk_frames)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from pipeline.atomic import atomic_path
 from pipeline.data.synth.obman_seqs import ObmanSeqParams, synthesize_obman_sequences
+from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
@@ -20,7 +21,8 @@ METRICS = Path("metrics/obman_seqs.json")
 
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(ObmanSeqParams, section(params, "obman_seqs"), "obman_seqs")
-    rows, travel = synthesize_obman_sequences(hand_model_path(params), "data/raw_mocap", OUT_DIR, cfg)
+    rows, travel = synthesize_obman_sequences(hand_model_path(params), "data/raw_mocap", OUT_DIR, cfg,
+                                              parallel_params(params))
     iv = rows["max_iv_cm3"]
     summary = {"grasps": int(len(rows)), "kept": int(rows["written"].sum()), "dropped": int((~rows["written"]).sum()),
                "iv_threshold_cm3": cfg.iv_threshold_cm3,

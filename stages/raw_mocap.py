@@ -18,6 +18,7 @@ from pipeline.atomic import atomic_path
 from pipeline.data.grab import iter_grab
 from pipeline.data.intercap.sequence import read_intercap_sequence
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
+from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
 from stages.stage import run_stage
 
@@ -46,7 +47,7 @@ def run(params: dict, timings: dict) -> dict:
     source = data.get("source", "synthetic")
     if source == "synthetic":
         cfg = dataclass_params(MocapParams, section(params, "raw_mocap"), "raw_mocap")
-        rows = synthesize_mocap("data/objects", hand_model_path(params), OUT_DIR, cfg)
+        rows = synthesize_mocap("data/objects", hand_model_path(params), OUT_DIR, cfg, parallel_params(params))
         summary = summarize(rows)
     elif source == "grab":
         records = list(iter_grab(data["root"], skip_bad=bool(data.get("skip_bad", False))))

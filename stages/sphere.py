@@ -14,6 +14,7 @@ from pathlib import Path
 from model.disp_net import template_joints
 from pipeline.data.sensor_cache import SphereParams, build_sphere
 from pipeline.hand.layer import load_hand_model
+from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
@@ -28,7 +29,7 @@ def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(SphereParams, section(section(params, "sensor"), "sphere", "params.yaml: sensor"),
                            "sensor.sphere")
     template = template_joints(load_hand_model(hand_model_path(params))).numpy()
-    stats = build_sphere(FRAMES_DIR, CUBE_DIR, INIT_DIR, OUT_DIR, cfg, template)
+    stats = build_sphere(FRAMES_DIR, CUBE_DIR, INIT_DIR, OUT_DIR, cfg, template, parallel_params(params))
     frames = int(stats["frames"].sum())
     files = list(OUT_DIR.rglob("part-0.parquet"))
     summary = {"frames": frames, "segments": int(len(stats)), "radius": cfg.radius, "k": cfg.k,

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from pipeline.data.synth.static import StaticGraspParams, synthesize_static_grasps
+from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
@@ -19,7 +20,7 @@ METRICS = Path("metrics/static_grasps.json")
 
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(StaticGraspParams, section(params, "static_grasps"), "static_grasps")
-    rows = synthesize_static_grasps("data/objects", hand_model_path(params), OUT_DIR, cfg)
+    rows = synthesize_static_grasps("data/objects", hand_model_path(params), OUT_DIR, cfg, parallel_params(params))
     written = rows[rows["written"]]
     summary = {"planned": int(len(rows)), "written": int(len(written)),
                "left_fraction": round(float((written["side"] == "left").mean()), 3) if len(written) else 0.0,

@@ -5,6 +5,8 @@ features; params ``train_disp``), validates on val, logs to dvclive/train_disp, 
 under models/checkpoints/ and writes metrics/train_disp.json (epochs, losses, and the val windows'
 MPJPE of the initialized and of the refined joints). ``train_disp.enabled: false`` (the
 "w/o displacement" ablation) writes a network with a zero output layer and trains nothing.
+Under ``torchrun`` every rank trains (data-parallel, :mod:`model.distributed`) and rank 0 alone
+writes the checkpoints, the logs, the model and the metrics.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import torch
 
 from model.dataset import WindowDataset
 from model.disp_net import template_joints
+from model.distributed import main_process
 from model.model_inputs import disp_inputs, file_sha256
 from model.model_io import save_model
 from model.training import DispTrainParams, build_disp_net, sphere_radius, train_disp_net, window_mpjpe
@@ -44,6 +47,8 @@ def run(params: dict, timings: dict) -> dict:
         summary.update(epochs=len(result.history), train_loss=last["train/loss"], val_loss=last.get("val/loss"))
     else:
         model = build_disp_net(template, cfg, use_sensor=sphere_radius(FRAMES_DIR, SPHERE_DIR) > 0)
+    if not main_process():
+        return summary
     save_model(model, MODEL, disp_inputs(FRAMES_DIR, CUBE_DIR, SPHERE_DIR, file_sha256(hand_path), model.length_scale))
     torch.set_num_threads(cfg.threads)
     val = WindowDataset(FRAMES_DIR, CUBE_DIR, ("val",), cfg.window, cfg.stride, include_synthetic=False,
@@ -61,7 +66,7 @@ def run(params: dict, timings: dict) -> dict:
 
 
 def main() -> int:
-    return run_stage("train_disp", run, METRICS)
+    return run_stage("train_disp", run, METRICS if main_process() else None)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,8 @@ epoch's losses for `dvc exp show`), checkpoints every epoch under models/checkpo
 killed run resumes there), and writes metrics/train_init.json (epochs, the last epoch's losses).
 The model file records what it was trained on (:func:`model.model_inputs.init_inputs`: the
 caches' frame rate and cube settings, train_init.cube_points, the sha256 of hand.model_path).
+Under ``torchrun`` every rank trains (data-parallel, :mod:`model.distributed`) and rank 0 alone
+writes the checkpoints, the logs, the model and the metrics.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from model.distributed import main_process
 from model.model_inputs import file_sha256, init_inputs
 from model.model_io import save_model
 from model.training import InitTrainParams, train_init_net
@@ -31,6 +34,8 @@ def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(InitTrainParams, section(params, "train_init"), "train_init")
     hand_sha256 = file_sha256(hand_model_path(params))
     result = train_init_net(FRAMES_DIR, CUBE_DIR, cfg, RUN_DIR, live_dir=LIVE_DIR)
+    if not main_process():
+        return {}
     save_model(result.model, MODEL, init_inputs(FRAMES_DIR, CUBE_DIR, cfg.cube_points, hand_sha256,
                                                 result.model.length_scale))
     last = result.history[-1]
@@ -39,7 +44,7 @@ def run(params: dict, timings: dict) -> dict:
 
 
 def main() -> int:
-    return run_stage("train_init", run, METRICS)
+    return run_stage("train_init", run, METRICS if main_process() else None)
 
 
 if __name__ == "__main__":

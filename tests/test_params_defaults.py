@@ -18,6 +18,7 @@ from pipeline.data.synth.mocap import MocapParams
 from pipeline.data.synth.obman_seqs import ObmanSeqParams
 from pipeline.data.synth.static import StaticGraspParams
 from pipeline.hand.open_hand.build import OpenHandParams
+from pipeline.parallel import ParallelParams
 from pipeline.params import dataclass_params, load_params
 from stages.evaluate import EvaluateParams
 from stages.objects import ObjectsParams
@@ -26,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # (params.yaml section, dotted for nested ones; the dataclass built from it)
 PAIRS = [
+    ("parallel", ParallelParams),
     ("hand_model", OpenHandParams),
     ("objects", ObjectsParams),
     ("raw_mocap", MocapParams),

@@ -28,7 +28,7 @@ from pipeline.data.mesh_file import read_mesh
 from pipeline.data.records import DataFormatError
 from pipeline.geometry.object_field import ObjectField
 from pipeline.hand.model_file import read_hand_model
-from pipeline.parallel import map_jobs
+from pipeline.parallel import ParallelParams, map_jobs
 from pipeline.safe_pickle import UnsafePickleError
 
 log = logging.getLogger(__name__)
@@ -114,13 +114,13 @@ def _mesh_digest(path: Path) -> str:
 
 def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: str | Path,
                  params: FrameParams, workers: int, skip_bad: bool = False,
-                 smplx_model_dir: str | Path | None = None):
+                 smplx_model_dir: str | Path | None = None, parallel: ParallelParams = ParallelParams()):
     """Canonicalize every sequence under ``roots`` (root -> origin: "mocap" | "obman") into ``out_dir`` (see
-    :mod:`pipeline.data.feature_cache`); returns the sequences table."""
+    :mod:`pipeline.data.feature_cache`; one job per file, fanned out by ``parallel``); returns the sequences table."""
     files = list_sequence_files(roots)
     ctx = _Context(str(hand_model_path), params, skip_bad, None if smplx_model_dir is None else str(smplx_model_dir))
     results = map_jobs(functools.partial(_segments_of_file, ctx), files, workers, "frames", "file",
-                       [1] * len(files))
+                       [1] * len(files), parallel=parallel)
     segments, meshes, digests = [], {}, {}
     for per_file in results:
         for seg, mesh in per_file:

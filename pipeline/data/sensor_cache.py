@@ -35,7 +35,7 @@ from pipeline.geometry.object_frame import to_object_frame
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor
 from pipeline.hand.ik import analytic_ik
 from pipeline.hand.layer import load_hand_model
-from pipeline.parallel import map_jobs
+from pipeline.parallel import ParallelParams, map_jobs
 
 log = logging.getLogger(__name__)
 
@@ -126,8 +126,10 @@ def _cube_partition(frames_dir: str, out_dir: str, params: CubeParams, samples_f
     return stats
 
 
-def build_cube(frames_dir: str | Path, out_dir: str | Path, params: CubeParams) -> pd.DataFrame:
-    """Cube-sensor indices for every frame of the frames cache; returns per-segment stats."""
+def build_cube(frames_dir: str | Path, out_dir: str | Path, params: CubeParams,
+               parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
+    """Cube-sensor indices for every frame of the frames cache (one job per partition, fanned
+    out by ``parallel``, :func:`pipeline.parallel.map_jobs`); returns per-segment stats."""
     frames_dir, out_dir = Path(frames_dir), Path(out_dir)
     seqs = read_sequences(frames_dir)
     for f in seqs["file"].unique():
@@ -142,7 +144,7 @@ def build_cube(frames_dir: str | Path, out_dir: str | Path, params: CubeParams) 
         jobs = [_CubeJob(r.file, r.file, r.object) for r in parts.itertuples()]
         work = functools.partial(_cube_partition, str(frames_dir), str(tmp_dir), params, str(samples_file))
         rows = map_jobs(work, jobs, params.workers, "cube", "segment",
-                        [int((seqs["file"] == j.frames_file).sum()) for j in jobs])
+                        [int((seqs["file"] == j.frames_file).sum()) for j in jobs], parallel=parallel)
     return pd.DataFrame(rows).sort_values("sequence", ignore_index=True)
 
 
@@ -236,13 +238,14 @@ def sphere_cache_params(params: SphereParams) -> dict:
 
 
 def build_sphere(frames_dir: str | Path, cube_dir: str | Path, init_dir: str | Path, out_dir: str | Path,
-                 params: SphereParams, template_joints: np.ndarray) -> pd.DataFrame:
+                 params: SphereParams, template_joints: np.ndarray,
+                 parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
     """Sphere-sensor rows for every frame of the frames cache, at the joints of the
     ``init_joints`` cache ``init_dir``, in the template frames of the analytic IK against
     ``template_joints`` (21,3) (the flat, zero-shape hand's rest joints, wrist at 0: the
     same as the displacement network's). Object samples: ``cube_dir/objects.parquet``
-    (mirrored for mirrored segments). Returns per-segment stats (frames, points,
-    joints_with_points)."""
+    (mirrored for mirrored segments). One job per partition, fanned out by ``parallel``.
+    Returns per-segment stats (frames, points, joints_with_points)."""
     frames_dir, init_dir, out_dir = Path(frames_dir), Path(init_dir), Path(out_dir)
     template = np.asarray(template_joints, dtype=np.float64)
     if template.shape != (21, 3):
@@ -259,5 +262,5 @@ def build_sphere(frames_dir: str | Path, cube_dir: str | Path, init_dir: str | P
     jobs = [(r.file, r.object) for r in parts.itertuples()]
     work = functools.partial(_sphere_partition, str(frames_dir), str(init_dir), str(out_dir), params,
                              str(samples_file), template)
-    rows = map_jobs(work, jobs, params.workers, "sphere", "segment", parts["segments"].tolist())
+    rows = map_jobs(work, jobs, params.workers, "sphere", "segment", parts["segments"].tolist(), parallel=parallel)
     return pd.DataFrame(rows).sort_values("sequence", ignore_index=True)

@@ -50,9 +50,9 @@ class DistanceGrid:
         Beyond the lattice: the value at the nearest lattice point plus the distance to it
         (a point there is never nearer the surface than that says minus the lattice gap)."""
         shape = points.shape[:-1]
-        lo, values = self.lo.to(points.dtype), self.values.to(points.dtype)
+        lo, values = self.lo.to(points), self.values.to(points)  # the points' dtype and device
         idx = (points.reshape(-1, 3) - lo) / self.pitch
-        upper = torch.tensor(self.shape, dtype=points.dtype) - 1
+        upper = torch.tensor(self.shape, dtype=points.dtype, device=points.device) - 1
         clamped = torch.minimum(idx.clamp(min=0.0), upper)
         # grid_sample reads (x, y, z) coordinates in [-1, 1] against a (D=z, H=y, W=x) volume
         coords = (2.0 * clamped / upper - 1.0).reshape(1, -1, 1, 1, 3)

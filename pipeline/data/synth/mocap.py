@@ -29,7 +29,7 @@ from pipeline.data.synth.sequences import INTENTS, TABLE_TOP, HandPoser, Sequenc
 from pipeline.geometry.object_field import ObjectField
 from pipeline.hand.layer import HandModel
 from pipeline.hand.model_file import read_hand_model
-from pipeline.parallel import map_jobs
+from pipeline.parallel import ParallelParams, map_jobs
 from pipeline.params import ParamsError
 
 log = logging.getLogger(__name__)
@@ -195,8 +195,9 @@ def write_tools(out_root: Path, library: Path, objects: list[str], subjects: lis
 
 
 def synthesize_mocap(library: str | Path, hand_model_path: str | Path, out_root: str | Path,
-                     params: MocapParams) -> pd.DataFrame:
-    """Write the whole synthetic GRAB-format dataset; returns one row per planned sequence."""
+                     params: MocapParams, parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
+    """Write the whole synthetic GRAB-format dataset (one job per object, fanned out by
+    ``parallel``); returns one row per planned sequence."""
     library, out_root = Path(library), Path(out_root)
     model_data = read_hand_model(hand_model_path)
     names = list(read_index(library)["name"])
@@ -212,5 +213,5 @@ def synthesize_mocap(library: str | Path, hand_model_path: str | Path, out_root:
     jobs.sort(key=lambda j: -len(j[1]))
     ctx = _WorkerContext(model_data, library, out_root, subjects, params)
     rows = map_jobs(functools.partial(_run_object, ctx), jobs, params.workers, "raw_mocap", "seq",
-                    (len(j[1]) for j in jobs))
+                    (len(j[1]) for j in jobs), parallel=parallel)
     return pd.DataFrame(rows).sort_values("path").reset_index(drop=True)

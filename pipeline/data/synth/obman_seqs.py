@@ -34,7 +34,7 @@ from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_ang
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
 from pipeline.hand.rigid import apply_rigid
-from pipeline.parallel import map_jobs
+from pipeline.parallel import ParallelParams, map_jobs
 from pipeline.params import ParamsError
 
 SEQ_FPS = 30.0
@@ -208,8 +208,10 @@ def _write(ctx: _Context, n, rec, sbj, rel, vtemp_rel, seq, mesh, contact, model
 
 
 def synthesize_obman_sequences(hand_model_path: str | Path, mocap_root: str | Path, out_root: str | Path,
-                               params: ObmanSeqParams) -> tuple[pd.DataFrame, float]:
-    """Write every kept sequence under ``out_root``; returns (one row per grasp, wrist travel m/frame)."""
+                               params: ObmanSeqParams, parallel: ParallelParams = ParallelParams()
+                               ) -> tuple[pd.DataFrame, float]:
+    """Write every kept sequence under ``out_root`` (jobs fanned out by ``parallel``); returns (one
+    row per grasp, wrist travel m/frame)."""
     if params.source not in ("synthetic", "obman"):
         raise ParamsError(f"params.yaml: obman_seqs.source must be synthetic or obman, got {params.source!r}")
     meta_dir = Path(params.root) / params.split / "meta"
@@ -222,5 +224,5 @@ def synthesize_obman_sequences(hand_model_path: str | Path, mocap_root: str | Pa
     chunk = 6
     jobs = [indexed[i:i + chunk] for i in range(0, len(indexed), chunk)]
     rows = map_jobs(functools.partial(_run_grasps, ctx), jobs, params.workers, "obman_seqs", "seq",
-                    (len(j) for j in jobs))
+                    (len(j) for j in jobs), parallel=parallel)
     return pd.DataFrame(rows).sort_values("path").reset_index(drop=True), travel

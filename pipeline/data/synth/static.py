@@ -24,7 +24,7 @@ from pipeline.geometry.object_field import ObjectField
 from pipeline.geometry.rotations import mirror_axis_angle, mirror_points
 from pipeline.hand.layer import HandModel
 from pipeline.hand.model_file import read_hand_model
-from pipeline.parallel import map_jobs
+from pipeline.parallel import ParallelParams, map_jobs
 
 
 @dataclass(frozen=True)
@@ -83,8 +83,9 @@ def _object_grasps(ctx: dict, job: tuple[int, str]) -> list[dict]:
 
 
 def synthesize_static_grasps(library: str | Path, hand_model_path: str | Path, out_root: str | Path,
-                             params: StaticGraspParams) -> pd.DataFrame:
-    """Write ``out_root/{split}/meta/{idx:08d}.pkl`` for every grasp; one row per grasp."""
+                             params: StaticGraspParams, parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
+    """Write ``out_root/{split}/meta/{idx:08d}.pkl`` for every grasp (one job per object, fanned out
+    by ``parallel``); one row per grasp."""
     library, out_root = Path(library), Path(out_root)
     index = read_index(library)
     names = [n for n, s in zip(index["name"], index["split"]) if s in params.splits]
@@ -92,5 +93,5 @@ def synthesize_static_grasps(library: str | Path, hand_model_path: str | Path, o
            "model_data": read_hand_model(hand_model_path), "subjects": make_subjects(params.subjects, params.seed)}
     jobs = [(i * params.grasps_per_object, n) for i, n in enumerate(names)]
     rows = map_jobs(functools.partial(_object_grasps, ctx), jobs, params.workers, "static_grasps", "grasp",
-                    [params.grasps_per_object] * len(jobs))
+                    [params.grasps_per_object] * len(jobs), parallel=parallel)
     return pd.DataFrame(rows).sort_values("index").reset_index(drop=True)
