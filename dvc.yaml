@@ -737,6 +737,7 @@ stages:
     - stages/evaluate.py
     - model/__init__.py
     - model/baseline.py
+    - model/clips.py
     - model/dataset.py
     - model/device.py
     - model/disp_net.py
@@ -749,6 +750,7 @@ stages:
     - model/predictions.py
     - model/predictor.py
     - model/scoring.py
+    - model/segment_renders.py
     - model/sensor_inputs.py
     - model/trajectory.py
     - pipeline/__init__.py
@@ -788,6 +790,7 @@ stages:
     - pipeline/hand/mirror.py
     - pipeline/hand/model_file.py
     - pipeline/hand/render.py
+    - pipeline/hand/video.py
     - pipeline/parallel.py
     - pipeline/params.py
     - pipeline/safe_pickle.py
@@ -799,6 +802,7 @@ stages:
     params:
     - parallel
     - hand.model_path
+    - frames.fps
     - evaluate
     outs:
     - plots/predict

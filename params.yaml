@@ -176,6 +176,7 @@ evaluate:
   splits: [val, test]       # held-out objects: val for every choice, test for the final results only
   iv_pitch: 0.005           # m
   render_sequences: 3       # segments (distinct objects) of each split drawn under plots/predict/{split}/
-  render_frames: 2
-  workers: 2                # processes (one object's segments each)
+  render_frames: 2           # PNG stills per drawn segment
+  videos: true              # and an MP4 of each (ground truth | full | init_only, contact colours)
+  workers: 2                # processes (one object's segments each; one drawn segment each)
   threads: 1

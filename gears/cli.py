@@ -187,25 +187,74 @@ def _hand_path(flag: str | None, params: dict, source: str) -> tuple[str, str]:
     return DEFAULT_HAND, "the default --hand"
 
 
+def _predict_jobs(args: argparse.Namespace) -> list[tuple[Path, Path, Path]]:
+    """(trajectory file, object mesh, output directory) of each prediction asked for:
+    ``--trajectory`` one; ``--trajectories DIR`` each ``DIR/*.npz`` into ``--out/<stem>/``,
+    with ``--object`` one mesh for all or a folder holding ``<stem>.ply|.obj|.stl`` for each."""
+    if (args.trajectory is None) == (args.trajectories is None):
+        raise UserError("gears predict: give --trajectory FILE or --trajectories DIR (one of them)")
+    obj, out = Path(args.object), Path(args.out)
+    if args.trajectory is not None:
+        return [(Path(args.trajectory), obj, out)]
+    folder = Path(args.trajectories)
+    if not folder.is_dir():
+        raise UserError(f"{folder}: not a folder of trajectories")
+    files = sorted(folder.glob("*.npz"))
+    if not files:
+        raise UserError(f"{folder}: holds no trajectory .npz files")
+    jobs = []
+    for f in files:
+        mesh = obj
+        if obj.is_dir():
+            found = [obj / f"{f.stem}{ext}" for ext in (".ply", ".obj", ".stl") if (obj / f"{f.stem}{ext}").is_file()]
+            if not found:
+                raise UserError(f"{obj}: no mesh for trajectory {f.name} (expected {f.stem}.ply, .obj or .stl)")
+            mesh = found[0]
+        jobs.append((f, mesh, out / f.stem))
+    return jobs
+
+
 def cmd_predict(args: argparse.Namespace) -> int:
     import torch
+    from tqdm import tqdm
 
-    from model.predict_io import write_prediction
+    from model.clips import clip_from_prediction, clip_video
+    from model.predict_io import check_output_dir, write_prediction
     from model.trained_predictor import load_predictor
     from model.trajectory import read_trajectory_file
     from pipeline.data.mesh_file import read_mesh
 
+    jobs = _predict_jobs(args)
+    for _, _, out in jobs:
+        check_output_dir(out)
     params, source = _read_params(args.params)
     hand, hand_source = _hand_path(args.hand, params, source)
     torch.set_num_threads(args.threads)
-    traj = read_trajectory_file(args.trajectory, args.side)
-    mesh = read_mesh(args.object)
     model = Path(args.model)
     predictor = load_predictor(model / "init.pt", model / "disp.pt", hand, params, source, hand_source)
-    pred = predictor.predict(traj, mesh, name=Path(args.object).stem)
-    path = write_prediction(pred, args.out, traj, mesh, Path(args.object).stem, meshes=not args.no_meshes)
-    print(f"{traj.num_frames} frames ({traj.side} hand, {traj.fps:g} fps): fit error {pred.fit_error_mm:.2f} mm "
-          f"-> {path}" + ("" if args.no_meshes else f" and {Path(args.out) / 'meshes'}/hand_*.ply"))
+    for traj_path, mesh_path, out in tqdm(jobs, desc="predict", unit="trajectory", disable=len(jobs) == 1):
+        traj = read_trajectory_file(traj_path, args.side)
+        mesh = read_mesh(mesh_path)
+        pred = predictor.predict(traj, mesh, name=mesh_path.stem)
+        path = write_prediction(pred, out, traj, mesh, mesh_path.stem, meshes=not args.no_meshes)
+        wrote = [str(path)] + ([] if args.no_meshes else [f"{out / 'meshes'}/hand_*.ply"])
+        if args.video:
+            wrote.append(str(clip_video(clip_from_prediction(out), out / "video.mp4")))
+        tqdm.write(f"{traj_path}: {traj.num_frames} frames ({traj.side} hand, {traj.fps:g} fps), fit error "
+                   f"{pred.fit_error_mm:.2f} mm -> {', '.join(wrote)}")
+    return 0
+
+
+def cmd_example(args: argparse.Namespace) -> int:
+    from gears.example import write_example
+
+    paths = write_example(args.out, args.objects, args.object, args.hand, side=args.side, seed=args.seed,
+                          overwrite=args.overwrite)
+    out = Path(args.out)
+    print(f"wrote {', '.join(str(p) for p in paths.values())}\nnext:\n"
+          f"  gears predict --trajectory {paths['trajectory.npz']} --object {paths['object.ply']} "
+          f"--side {args.side} --out {out / 'prediction'} --video\n"
+          f"  gears view {out / 'prediction'} --truth {paths['truth.npz']}")
     return 0
 
 
@@ -216,7 +265,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     if (args.out_dir is None) == (args.split is None):
         raise UserError("gears view: give a gears predict output directory or --split (val or test), not both")
     if args.out_dir is not None:
-        catalog = prediction_catalog(args.out_dir)
+        catalog = prediction_catalog(args.out_dir, args.truth)
     else:
         catalog = split_catalog(args.hand, args.frames_dir, args.fits_dir, args.split)
     return serve(catalog, args.host, args.port)
@@ -286,11 +335,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=cmd_evaluate)
 
     pr = sub.add_parser("predict", help="synthesize the hand for a wrist + object trajectory and a mesh")
-    pr.add_argument("--trajectory", required=True,
+    pr.add_argument("--trajectory",
                     help="npz: wrist_transl (T,3) wrist joint, wrist_orient (T,3) MANO global orient, "
                          "object_transl (T,3), object_orient (T,3) axis-angle, fps")
-    pr.add_argument("--object", required=True, help="object mesh: ply, obj or stl, metres, its own frame")
+    pr.add_argument("--trajectories", help="instead: a folder of such npz files, each predicted into --out/<name>/")
+    pr.add_argument("--object", required=True, help="object mesh: ply, obj or stl, metres, its own frame "
+                                                    "(with --trajectories: one for all, or a folder of <name>.ply)")
     pr.add_argument("--out", required=True, help="output directory (hands.npz, meshes/hand_*.ply)")
+    pr.add_argument("--video", action="store_true", help="also write video.mp4 (hand and object, contact colours)")
     pr.add_argument("--side", choices=("right", "left"), default="right")
     pr.add_argument("--model", default="models", help="directory holding init.pt and disp.pt")
     pr.add_argument("--hand", help="MANO-format right-hand model: the one the networks were trained with "
@@ -303,8 +355,21 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--no-meshes", action="store_true", help="write hands.npz only")
     pr.set_defaults(func=cmd_predict)
 
+    ex = sub.add_parser("example", help="write a ready-to-run gears predict input: a library object, a "
+                                        "synthesized wrist + object trajectory and its true hand")
+    ex.add_argument("--out", required=True, help="output folder (object.ply, trajectory.npz, truth.npz)")
+    ex.add_argument("--objects", default="data/objects", help="object library (the objects stage's output)")
+    ex.add_argument("--object", default="mug", help="which object (default: mug, a test-split object)")
+    ex.add_argument("--side", choices=("right", "left"), default="right")
+    ex.add_argument("--hand", default=DEFAULT_HAND, help="MANO-format right hand the sequence is made with")
+    ex.add_argument("--seed", type=int, default=7, help="synthesizer seed (7: a take not in the dataset)")
+    ex.add_argument("--overwrite", action="store_true", help="replace an earlier example's files in --out")
+    ex.set_defaults(func=cmd_example)
+
     vw = sub.add_parser("view", help="watch a prediction or the evaluate segments in the browser (viser)")
     vw.add_argument("out_dir", nargs="?", help="a gears predict output directory (its hands.npz)")
+    vw.add_argument("--truth", help="with OUT_DIR: npz of the true hand on the same frames (vertices, joints; "
+                                    "e.g. gears example's truth.npz), shown beside the prediction")
     vw.add_argument("--split", help="instead: browse the evaluate segments of this split (val or test)")
     vw.add_argument("--frames-dir", default="data/frames", help="with --split: the frames cache")
     vw.add_argument("--fits-dir", default="data/fits", help="with --split: the fit_mano outputs ({split}.parquet)")

@@ -27,7 +27,7 @@ from model.predictions import (VARIANTS, fitted_hand, read_segment, read_variant
 from model.scoring import ground_truth_hand
 from pipeline.data.feature_cache import CacheError
 from pipeline.data.records import DataFormatError
-from pipeline.data.user_files import checked_array, load_npz
+from pipeline.data.user_files import checked_array, load_npz, read_hand_sequence
 from pipeline.evaluation.metrics import CONTACT_THRESHOLD, ObjectGeometry, contact_iou_pct, hand_object_metrics
 from pipeline.geometry.object_frame import to_object_frame
 from pipeline.hand.layer import HandModel
@@ -134,9 +134,11 @@ class ClipInputError(DataFormatError):
     """A prediction directory or split segment that cannot be shown."""
 
 
-def clip_from_prediction(out_dir: str | Path) -> Clip:
+def clip_from_prediction(out_dir: str | Path, truth: str | Path | None = None) -> Clip:
     """The clip of a ``gears predict`` output directory: the object along its trajectory and
-    the predicted hand (label :data:`PREDICTION`), world frame of the input."""
+    the predicted hand (label :data:`PREDICTION`), world frame of the input; ``truth``: an
+    npz of the true hand on the same frames (vertices (T,V,3), joints (T,21,3), as
+    ``gears evaluate --gt`` reads it), shown first under :data:`TRUTH`."""
     path = Path(out_dir) / "hands.npz"
     if not path.is_file():
         raise ClipInputError(f"{path}: not found (is {out_dir} a gears predict output directory?)")
@@ -156,8 +158,13 @@ def clip_from_prediction(out_dir: str | Path) -> Clip:
         raise ClipInputError(f"{path}: faces index vertices that are not there")
     fps = float(checked_array(data, "fps", path, ()))
     name = str(data["object_name"]) if "object_name" in data else Path(out_dir).name
+    hands, hand_joints = {}, {}
+    if truth is not None:
+        true_v, true_j, _ = read_hand_sequence(truth, frames=t, vertices=verts.shape[1])
+        hands[TRUTH], hand_joints[TRUTH] = true_v.astype(np.float64), true_j.astype(np.float64)
+    hands[PREDICTION], hand_joints[PREDICTION] = verts.astype(np.float64), joints.astype(np.float64)
     return Clip(name, fps, obj_v.astype(np.float64), obj_f, rot.astype(np.float64), transl.astype(np.float64), faces,
-                {PREDICTION: verts.astype(np.float64)}, {PREDICTION: joints.astype(np.float64)})
+                hands, hand_joints)
 
 
 def split_segments(frames_dir: str | Path, split: str) -> pd.DataFrame:
@@ -207,11 +214,12 @@ def object_face_colours(classes: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def clip_video(clip: Clip, out: str | Path, labels: tuple[str, ...] | None = None,
-               contacts: dict[str, HandContacts] | None = None, stride: int = 1) -> Path:
+               contacts: dict[str, HandContacts] | None = None, stride: int | None = None) -> Path:
     """An MP4 of ``clip``: one panel per hand of ``labels`` (default: all, in order) beside
     each other, each with the object in its contact colours (:data:`CONTACT_COLOURS`), the
     frame's PD and C-IoU in its title and a frame counter; every ``stride``-th frame, played
-    at ``fps / stride`` (real time)."""
+    at ``fps / stride`` (real time); stride None: the one nearest 30 frames per second."""
+    stride = stride or max(1, int(round(clip.fps / 30.0)))
     labels = tuple(labels or clip.hands)
     contacts = contacts or clip_contacts(clip)
 
@@ -228,6 +236,6 @@ def clip_video(clip: Clip, out: str | Path, labels: tuple[str, ...] | None = Non
                     f"  C-IoU {c.ciou_pct[t]:.0f} %" if label != clip.truth and np.isfinite(c.ciou_pct[t]) else "")
                 panels.append((title, *hand_and_object(clip.hands[label][t], clip.hand_faces, obj, clip.object_faces,
                                                        object_face_colours(c.classes[t], clip.object_faces))))
-            yield panels, f"{clip.name}  frame {t + 1:4d}/{n}   object: {legend}"
+            yield panels, f"{clip.name}  frame {t + 1:4d}/{n}\nobject: {legend}"
 
     return render_video(frames(), out, clip.fps / stride, clip.bounds(), len(labels))

@@ -28,11 +28,8 @@ from pipeline.evaluation.metrics import CIOU_FRAME_SET, IV_PITCH, ObjectGeometry
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import HandModelData
 from pipeline.parallel import ParallelParams
-from pipeline.hand.render import render_meshes
 
 METRIC_KEYS = ("mpjpe_mm", "mpjpe20_mm", "pd_mm", "iv_cm3", "ciou_pct")
-_SKIN = np.array([0.90, 0.72, 0.60])
-_OBJECT_COLOUR = np.array([0.55, 0.65, 0.80])
 
 
 def ground_truth_hand(hand_data: HandModelData, template: np.ndarray, global_orient: np.ndarray,
@@ -165,37 +162,3 @@ def summary(scores: pd.DataFrame) -> dict:
         raise ValueError(f"C-IoU over different frame counts per variant: {sorted(counts)}")
     out["ciou_frames"] = {"set": CIOU_FRAME_SET, "count": counts.pop()}
     return out
-
-
-def render_sequences(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path, out_dir: str | Path,
-                     split: str = "test", sequences: int = 3, frames: int = 2,
-                     variants: tuple[str, ...] = VARIANTS) -> list[Path]:
-    """PNG renders of ground truth beside each variant with the object, for the first
-    ``sequences`` segments of distinct objects, at ``frames`` evenly spaced frames each ->
-    ``out_dir/{sequence}_{frame}.png`` (sequence name with '/' -> '_'); returns the paths."""
-    frames_dir, out_dir = Path(frames_dir), Path(out_dir)
-    fits = read_variant_table(fits_path, "fits").set_index(["variant", "sequence"])
-    hand = HandModel(hand_data, dtype=torch.float64)
-    seqs = split_sequences(frames_dir, split).drop_duplicates("object").head(sequences)
-    paths = []
-    for _, seq in seqs.iterrows():
-        seg = read_segment(frames_dir, seq)
-        mesh = segment_object_mesh(frames_dir, str(seq["object"]), bool(seq["mirrored"]))
-        gt_v, _ = ground_truth_hand(hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose, seg.transl)
-        hands = {"ground truth": gt_v}
-        for v in variants:
-            hands[v] = fitted_hand(hand, fits.loc[(v, seg.name)])[0]
-        n = len(gt_v)
-        for f in sorted({int(round((i + 1) * (n - 1) / (frames + 1))) for i in range(frames)}):
-            obj_v = np.asarray(mesh.vertices) @ seg.scene.object_rot[f].T + seg.scene.object_transl[f]
-            panels = [_hand_and_object(title, v[f], hand_data.faces, obj_v, np.asarray(mesh.faces))
-                      for title, v in hands.items()]
-            path = out_dir / f"{seg.name.replace('/', '_')}_{f:04d}.png"
-            paths.append(render_meshes(panels, path))
-    return paths
-
-
-def _hand_and_object(title: str, hand_v: np.ndarray, hand_f: np.ndarray, obj_v: np.ndarray, obj_f: np.ndarray):
-    """A render panel of one hand (skin) and the object (blue-grey) as a single mesh."""
-    colours = np.concatenate([np.tile(_SKIN, (len(hand_f), 1)), np.tile(_OBJECT_COLOUR, (len(obj_f), 1))])
-    return (title, np.concatenate([hand_v, obj_v]), np.concatenate([hand_f, obj_f + len(hand_v)]), colours)

@@ -6,8 +6,10 @@ against the ground-truth meshes (:mod:`model.scoring`), overall and per object. 
 splits are held-out objects: ``val`` is where every choice (weights, epochs, sizes) is made,
 ``test`` is for the final results only. metrics/eval.json holds one
 :func:`model.scoring.summary` per split, keyed by split (``dvc metrics show`` lists
-``val.full.mpjpe_mm``, ``test.full.mpjpe_mm``, ...). Renders of ground truth beside each
-variant for a few segments of each split go to plots/predict/{split}/.
+``val.full.mpjpe_mm``, ``test.full.mpjpe_mm``, ...). For a few segments of each split,
+plots/predict/{split}/ gets PNG stills of the ground truth beside each variant and an MP4
+of the whole segment (ground truth | full | init_only, object in contact colours)
+(:mod:`model.segment_renders`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from pathlib import Path
 
 import torch
 
-from model.scoring import render_sequences, score_split, summary
+from model.scoring import score_split, summary
+from model.segment_renders import render_split
+from pipeline.data.frames import FrameParams
 from pipeline.atomic import atomic_dir
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
@@ -35,13 +39,16 @@ PLOTS = Path("plots/predict")
 @dataclass(frozen=True)
 class EvaluateParams:
     """params.yaml ``evaluate``: splits scored (each needs data/fits/{split}.parquet),
-    iv_pitch (m), render_sequences (segments of distinct objects drawn per split), render_frames (frames drawn per segment), workers (processes, one
-    object's segments each), threads (torch, per process)."""
+    iv_pitch (m), render_sequences (segments of distinct objects drawn per split),
+    render_frames (PNG stills per segment), videos (an MP4 of each drawn segment), workers
+    (processes: one object's segments each when scoring, one segment each when drawing),
+    threads (torch, per process)."""
 
     splits: tuple[str, ...] = ("val", "test")
     iv_pitch: float = 0.005
     render_sequences: int = 3
     render_frames: int = 2
+    videos: bool = True
     workers: int = 2
     threads: int = 1
 
@@ -51,6 +58,8 @@ def run(params: dict, timings: dict) -> dict:
     parallel = parallel_params(params)
     torch.set_num_threads(cfg.threads)
     hand_data = read_hand_model(hand_model_path(params))
+    frames = section(params, "frames")
+    fps = dataclass_params(FrameParams, {k: frames[k] for k in ("fps",) if k in frames}, "frames").fps  # playback rate
     if not cfg.splits or len(set(cfg.splits)) != len(cfg.splits):
         raise ParamsError(f"params.yaml: evaluate.splits must name at least one split, none twice, got {list(cfg.splits)}")
     out: dict = {}
@@ -62,8 +71,8 @@ def run(params: dict, timings: dict) -> dict:
                                  threads=cfg.threads, parallel=parallel)
             out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
             (plots / split).mkdir()
-            render_sequences(hand_data, FRAMES_DIR, fits, plots / split, split, cfg.render_sequences,
-                             cfg.render_frames)
+            render_split(hand_data, FRAMES_DIR, fits, plots / split, split, fps, cfg.render_sequences,
+                         cfg.render_frames, cfg.videos, cfg.workers, cfg.threads, parallel)
             timings[split] = round(time.perf_counter() - t0, 1)
     return out
 

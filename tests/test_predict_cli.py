@@ -174,3 +174,47 @@ def test_predict_bad_inputs_give_one_line_errors(inputs, capsys, case, message):
     err = capsys.readouterr().err.strip()
     assert err.startswith("gears: error: ") and message in err and "\n" not in err, err
     assert not (p["dir"] / "out").exists()
+
+
+def test_predict_a_folder_of_trajectories_gives_each_the_single_prediction(inputs, tmp_path, capsys):
+    p = inputs
+    single = tmp_path / "single"
+    assert main(_args(p, single) + ["--no-meshes"]) == 0
+    trajs, meshes = tmp_path / "trajs", tmp_path / "meshes_in"
+    trajs.mkdir()
+    meshes.mkdir()
+    for name in ("a", "b"):
+        (trajs / f"{name}.npz").write_bytes((p["dir"] / "traj.npz").read_bytes())
+        (meshes / f"{name}.stl").write_bytes((p["dir"] / "box.stl").read_bytes())
+    out = tmp_path / "many"
+    args = _args(p, out, **{"--trajectory": None, "--object": meshes})
+    assert main(args + ["--trajectories", str(trajs), "--no-meshes"]) == 0
+    assert sorted(x.name for x in out.iterdir()) == ["a", "b"]
+    with np.load(single / "hands.npz") as want:
+        for name in ("a", "b"):
+            with np.load(out / name / "hands.npz") as got:
+                np.testing.assert_array_equal(got["joints"], want["joints"])
+                assert str(got["object_name"]) == name
+    # a folder of meshes missing one is refused before any work
+    (meshes / "b.stl").unlink()
+    capsys.readouterr()
+    assert main(args + ["--trajectories", str(trajs)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"gears: error: {meshes}: no mesh for trajectory b.npz (expected b.ply, .obj or .stl)", err
+    both = _args(p, out) + ["--trajectories", str(trajs)]
+    assert main(both) == 2
+    assert "give --trajectory FILE or --trajectories DIR" in capsys.readouterr().err
+
+
+def test_predict_video_plays_the_prediction_at_about_30_fps(inputs, tmp_path):
+    import imageio.v2 as imageio
+
+    out = tmp_path / "out"
+    assert main(_args(inputs, out) + ["--no-meshes", "--video"]) == 0
+    reader = imageio.get_reader(out / "video.mp4")
+    try:   # 61 frames at 60 fps: every second one, at 30 fps
+        assert reader.count_frames() == 31 and reader.get_meta_data()["fps"] == pytest.approx(30.0)
+        image = reader.get_data(15)
+    finally:
+        reader.close()
+    assert ((image < 240).any(-1).mean()) > 0.01             # something was drawn on the white background

@@ -26,9 +26,10 @@ class ClipCatalog:
         return tuple(self.takes)
 
 
-def prediction_catalog(out_dir: str | Path) -> ClipCatalog:
-    """The one clip of a ``gears predict`` output directory (read now, so a bad one fails here)."""
-    clip = clip_from_prediction(out_dir)
+def prediction_catalog(out_dir: str | Path, truth: str | Path | None = None) -> ClipCatalog:
+    """The one clip of a ``gears predict`` output directory, with the true hand of ``truth``
+    when given (read now, so a bad one fails here)."""
+    clip = clip_from_prediction(out_dir, truth)
     return ClipCatalog(f"gears predict: {out_dir}", {clip.name: {Path(out_dir).name: ""}}, lambda _key: clip)
 
 

@@ -34,7 +34,7 @@ class PanelFigure:
 
     def __init__(self, panels: int, box: np.ndarray, view: tuple[float, float] = (30.0, -60.0),
                  panel_inches: float = 3.2, dpi: int = 100):
-        width = int(round(panel_inches * panels * dpi / 16)) * 16
+        width = int(round(max(panel_inches * panels, 5.0) * dpi / 16)) * 16
         height = int(round((panel_inches + 0.6) * dpi / 16)) * 16
         self.fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
         self.view_dir = view_direction(*view)
@@ -52,7 +52,7 @@ class PanelFigure:
             ax.view_init(elev=view[0], azim=view[1], vertical_axis="y")
             ax.set_axis_off()
             self.axes.append(ax)
-        self.caption = self.fig.text(0.01, 0.01, "", fontsize=9, va="bottom", family="monospace")
+        self.caption = self.fig.text(0.01, 0.01, "", fontsize=8, va="bottom", family="monospace")
         self.titles = [self.fig.text((i + 0.5) / panels, 0.97, "", fontsize=9, ha="center", va="top")
                        for i in range(panels)]
         self.collections: list = []
