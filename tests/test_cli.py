@@ -68,3 +68,4 @@ def test_bench_train_refuses_an_unknown_profile_in_one_line(open_hand_path, caps
     assert main(["bench", "train", "--hand", str(open_hand_path), "--profiles", "default", "huge"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["gears: error: --profiles: unknown profile 'huge' (known: default, paper)"]
+

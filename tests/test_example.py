@@ -47,3 +47,23 @@ def test_the_example_is_a_predict_input_whose_true_hand_grasps_the_object(tiny_m
 def test_the_example_needs_an_object_library(tmp_path, capsys):
     assert main(["example", "--out", str(tmp_path / "ex"), "--objects", str(tmp_path / "none")]) == 2
     assert "no object library here (run `make repro`, or pass --objects)" in capsys.readouterr().err
+
+
+def test_the_readme_quick_start_is_three_gears_commands_the_cli_accepts():
+    """The README's quick start: make the example, predict on it, view the result, with the
+    files each writes read by the next (the whole path is run by hand on a fresh clone)."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    from gears.cli import build_parser, cmd_example, cmd_predict, cmd_view
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = re.search(r"## Quick start[^\n]*\n.*?```bash\n(.*?)```", text, re.S).group(1)
+    lines = [shlex.split(line, comments=True) for line in block.strip().splitlines()]
+    assert [line[:2] for line in lines] == [["gears", "example"], ["gears", "predict"], ["gears", "view"]]
+    example, predict, view = (build_parser().parse_args(line[1:]) for line in lines)
+    assert (example.func, predict.func, view.func) == (cmd_example, cmd_predict, cmd_view)
+    out = Path(example.out)
+    assert (Path(predict.trajectory), Path(predict.object)) == (out / "trajectory.npz", out / "object.ply")
+    assert predict.video and Path(view.out_dir) == Path(predict.out) and Path(view.truth) == out / "truth.npz"
