@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from pipeline.atomic import atomic_write_text
+from pipeline.atomic import atomic_path, atomic_write_text
 from pipeline.data.records import DataFormatError
 from pipeline.errors import UserError, run_command
 
@@ -122,7 +122,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from pipeline.atomic import atomic_write_text
+    from pipeline.atomic import atomic_path, atomic_write_text
     from pipeline.data.mesh_file import read_mesh
     from pipeline.data.user_files import read_hand_sequence, read_trajectory
     from pipeline.evaluation.metrics import CIOU_FRAME_SET, evaluate_sequence
@@ -242,6 +242,27 @@ def cmd_predict(args: argparse.Namespace) -> int:
             wrote.append(str(clip_video(clip_from_prediction(out), out / "video.mp4")))
         tqdm.write(f"{traj_path}: {traj.num_frames} frames ({traj.side} hand, {traj.fps:g} fps), fit error "
                    f"{pred.fit_error_mm:.2f} mm -> {', '.join(wrote)}")
+    return 0
+
+
+def cmd_diagnose(args: argparse.Namespace) -> int:
+    from gears.diagnose import breakdown_table, split_breakdown
+    from pipeline.hand.model_file import read_hand_model
+
+    predictions = Path(args.predictions_dir) / f"{args.split}.parquet"
+    for path in (predictions, Path(args.frames_dir) / "sequences.parquet"):
+        if not path.is_file():
+            raise UserError(f"{path}: not found (run `make repro` first)")
+    rows = split_breakdown(read_hand_model(args.hand), args.frames_dir, predictions, args.split)
+    import pandas as pd
+
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(f"{args.split}: the networks' joint error (mm, before the MANO fit) by phase and joint group")
+        print(breakdown_table(rows).to_string())
+    if args.csv:
+        with atomic_path(args.csv) as tmp:
+            rows.to_csv(tmp, index=False)
+        print(f"per-frame rows -> {args.csv}")
     return 0
 
 
@@ -365,6 +386,14 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--seed", type=int, default=7, help="synthesizer seed (7: a take not in the dataset)")
     ex.add_argument("--overwrite", action="store_true", help="replace an earlier example's files in --out")
     ex.set_defaults(func=cmd_example)
+
+    dg = sub.add_parser("diagnose", help="the networks' joint error by interaction phase and joint group")
+    dg.add_argument("--split", default="val", help="split to break down (choices are made on val)")
+    dg.add_argument("--frames-dir", default="data/frames")
+    dg.add_argument("--predictions-dir", default="data/predictions", help="the predict stage's {split}.parquet")
+    dg.add_argument("--hand", default=DEFAULT_HAND, help="MANO-format hand of the frames cache")
+    dg.add_argument("--csv", help="also write the per-frame rows here")
+    dg.set_defaults(func=cmd_diagnose)
 
     vw = sub.add_parser("view", help="watch a prediction or the evaluate segments in the browser (viser)")
     vw.add_argument("out_dir", nargs="?", help="a gears predict output directory (its hands.npz)")
