@@ -246,6 +246,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 
 def cmd_diagnose(args: argparse.Namespace) -> int:
+    import pandas as pd
+
     from gears.diagnose import breakdown_table, split_breakdown
     from pipeline.hand.model_file import read_hand_model
 
@@ -254,8 +256,6 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
         if not path.is_file():
             raise UserError(f"{path}: not found (run `make repro` first)")
     rows = split_breakdown(read_hand_model(args.hand), args.frames_dir, predictions, args.split)
-    import pandas as pd
-
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         print(f"{args.split}: the networks' joint error (mm, before the MANO fit) by phase and joint group")
         print(breakdown_table(rows).to_string())
