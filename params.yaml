@@ -177,6 +177,6 @@ evaluate:
   iv_pitch: 0.005           # m
   render_sequences: 3       # segments (distinct objects) of each split drawn under plots/predict/{split}/
   render_frames: 2           # PNG stills per drawn segment
-  videos: true              # and an MP4 of each (ground truth | full | init_only, contact colours)
+  video_splits: [test]      # splits whose drawn segments also get an MP4 (ground truth | full | init_only)
   workers: 2                # processes (one object's segments each; one drawn segment each)
   threads: 1

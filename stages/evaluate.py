@@ -8,7 +8,7 @@ splits are held-out objects: ``val`` is where every choice (weights, epochs, siz
 :func:`model.scoring.summary` per split, keyed by split (``dvc metrics show`` lists
 ``val.full.mpjpe_mm``, ``test.full.mpjpe_mm``, ...). For a few segments of each split,
 plots/predict/{split}/ gets PNG stills of the ground truth beside each variant and an MP4
-of the whole segment (ground truth | full | init_only, object in contact colours)
+of the whole segment for the ``video_splits`` (ground truth | full | init_only, object in contact colours)
 (:mod:`model.segment_renders`).
 """
 
@@ -40,7 +40,8 @@ PLOTS = Path("plots/predict")
 class EvaluateParams:
     """params.yaml ``evaluate``: splits scored (each needs data/fits/{split}.parquet),
     iv_pitch (m), render_sequences (segments of distinct objects drawn per split),
-    render_frames (PNG stills per segment), videos (an MP4 of each drawn segment), workers
+    render_frames (PNG stills per segment), video_splits (the splits whose drawn segments also
+    get an MP4; each must be one of splits), workers
     (processes: one object's segments each when scoring, one segment each when drawing),
     threads (torch, per process)."""
 
@@ -48,7 +49,7 @@ class EvaluateParams:
     iv_pitch: float = 0.005
     render_sequences: int = 3
     render_frames: int = 2
-    videos: bool = True
+    video_splits: tuple[str, ...] = ("test",)
     workers: int = 2
     threads: int = 1
 
@@ -62,6 +63,9 @@ def run(params: dict, timings: dict) -> dict:
     fps = dataclass_params(FrameParams, {k: frames[k] for k in ("fps",) if k in frames}, "frames").fps  # playback rate
     if not cfg.splits or len(set(cfg.splits)) != len(cfg.splits):
         raise ParamsError(f"params.yaml: evaluate.splits must name at least one split, none twice, got {list(cfg.splits)}")
+    if not set(cfg.video_splits) <= set(cfg.splits):
+        raise ParamsError(f"params.yaml: evaluate.video_splits must be among evaluate.splits {list(cfg.splits)}, "
+                          f"got {list(cfg.video_splits)}")
     out: dict = {}
     with atomic_dir(PLOTS) as plots:
         for split in cfg.splits:
@@ -72,7 +76,7 @@ def run(params: dict, timings: dict) -> dict:
             out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
             (plots / split).mkdir()
             render_split(hand_data, FRAMES_DIR, fits, plots / split, split, fps, cfg.render_sequences,
-                         cfg.render_frames, cfg.videos, cfg.workers, cfg.threads, parallel)
+                         cfg.render_frames, split in cfg.video_splits, cfg.workers, cfg.threads, parallel)
             timings[split] = round(time.perf_counter() - t0, 1)
     return out
 

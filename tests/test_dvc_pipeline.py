@@ -48,7 +48,7 @@ def repo_copy(tmp_path, monkeypatch):
     params["train_disp"].update(tiny_training, stride=30)
     params["init_joints"].update(train_mode="none")   # the primitives are all train objects: no val to calibrate on
     params["predict"].update(splits=["train"])        # ... and no test objects: score the train split
-    params["evaluate"].update(splits=["train"], render_sequences=1)
+    params["evaluate"].update(splits=["train"], render_sequences=1, video_splits=["train"])
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -88,7 +88,8 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert (repo_copy / "dvclive/train_disp/plots/metrics/train/loss.tsv").is_file()
         assert set(json.loads((repo_copy / "metrics/eval.json").read_text())["train"]) >= {"full", "init_only",
                                                                                          "per_object"}
-        assert list((repo_copy / "plots/predict/train").glob("*.png"))
+        drawn = repo_copy / "plots/predict/train"
+        assert list(drawn.glob("*.png")) and list(drawn.glob("*.mp4"))
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
