@@ -73,6 +73,8 @@ def test_it_prints_the_url_and_ctrl_c_stops_it_cleanly(tmp_path):
                 break
         assert f"http://127.0.0.1:{port}" in lines[-1], lines
         proc.send_signal(signal.SIGINT)
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)            # an impatient second Ctrl-C during the shutdown
         _, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:

@@ -9,6 +9,7 @@ PD and C-IoU at the current frame.
 
 from __future__ import annotations
 
+import signal
 import threading
 import time
 
@@ -205,18 +206,30 @@ def build_viewer(server: viser.ViserServer, catalog: ClipCatalog) -> Viewer:
     return Viewer(server, catalog)
 
 
+def _interrupt_once(signum, frame) -> None:
+    """SIGINT handler: the first Ctrl-C stops the viewer, later ones (an impatient second
+    press during the shutdown) are ignored, so the exit stays clean."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def serve(catalog: ClipCatalog, host: str, port: int) -> int:
     """Run the viewer of ``catalog`` at http://host:port until Ctrl-C (-> 0)."""
     server = viser.ViserServer(host=host, port=port, verbose=False)
     viewer = None
+    previous = signal.signal(signal.SIGINT, _interrupt_once)
     try:
         viewer = build_viewer(server, catalog)
         print(f"gears view: open http://{host}:{server.get_port()} in a browser (Ctrl-C stops)", flush=True)
         while True:
             time.sleep(3600)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:   # the process is on its way out: further Ctrl-C stay ignored
+        previous = signal.SIG_IGN
         return 0
     finally:
-        if viewer is not None:
-            viewer.close()
-        server.stop()
+        try:
+            if viewer is not None:
+                viewer.close()
+            server.stop()
+        finally:
+            signal.signal(signal.SIGINT, previous)
