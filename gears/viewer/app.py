@@ -222,7 +222,9 @@ def serve(catalog: ClipCatalog, host: str, port: int) -> int:
         viewer = build_viewer(server, catalog)
         print(f"gears view: open http://{host}:{server.get_port()} in a browser (Ctrl-C stops)", flush=True)
         while True:
-            time.sleep(3600)
+            # short sleeps: the kernel may hand SIGINT to one of viser's threads, and Python runs
+            # the handler only when the main thread next runs (a long sleep would not notice)
+            time.sleep(0.2)
     except KeyboardInterrupt:   # the process is on its way out: further Ctrl-C stay ignored
         previous = signal.SIG_IGN
         return 0
