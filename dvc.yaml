@@ -802,7 +802,6 @@ stages:
     params:
     - parallel
     - hand.model_path
-    - frames.fps
     - evaluate
     outs:
     - plots/predict

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import torch
 
+from model.model_inputs import frames_fps
 from model.scoring import score_split, summary
 from model.segment_renders import render_split
-from pipeline.data.frames import FrameParams
 from pipeline.atomic import atomic_dir
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
@@ -59,8 +59,7 @@ def run(params: dict, timings: dict) -> dict:
     parallel = parallel_params(params)
     torch.set_num_threads(cfg.threads)
     hand_data = read_hand_model(hand_model_path(params))
-    frames = section(params, "frames")
-    fps = dataclass_params(FrameParams, {k: frames[k] for k in ("fps",) if k in frames}, "frames").fps  # playback rate
+    fps = frames_fps(FRAMES_DIR)   # the videos' playback rate: the frames cache's own
     if not cfg.splits or len(set(cfg.splits)) != len(cfg.splits):
         raise ParamsError(f"params.yaml: evaluate.splits must name at least one split, none twice, got {list(cfg.splits)}")
     if not set(cfg.video_splits) <= set(cfg.splits):

@@ -43,7 +43,7 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
     save_model(init, root / "models" / "init.pt",
                oracle_inputs(init, open_hand_path, sample_points=2048, center=(-0.08, -0.01, 0.02), cube_points=64))
     save_model(disp, root / "models" / "disp.pt", oracle_inputs(disp, open_hand_path, sample_points=2048, sphere_k=32))
-    params = {"hand": {"model_path": str(open_hand_path)}, "frames": {"fps": 30.0},
+    params = {"hand": {"model_path": str(open_hand_path)},
               "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
               "predict": {"splits": ["test", "val"]},
               "fit_mano": {"iterations": 2, "workers": 2},
