@@ -12,7 +12,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 APT_PACKAGES := libusb-1.0-0 libgomp1
 TEST_APT_PACKAGES := chromium chromium-driver
 
-.PHONY: setup system-deps test-system-deps repro test clean
+.PHONY: setup system-deps test-system-deps repro tables test clean
 
 setup: system-deps $(STAMP)
 
@@ -39,6 +39,11 @@ $(STAMP): pyproject.toml Makefile
 
 repro: setup
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc repro
+
+# Table 3: every ablation row retrained as a DVC experiment (resumes where it stopped), then the report
+tables: repro
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) -m gears.cli ablations
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc repro tables
 
 test: setup test-system-deps
 	$(PY) -m pytest -q tests

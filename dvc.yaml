@@ -731,12 +731,355 @@ stages:
     metrics:
     - metrics/fit_mano.json:
         cache: false
+  baseline_features:
+    foreach: &id001
+    - toch
+    - manipnet
+    - grip
+    do:
+      cmd: python -m stages.baseline_features ${item}
+      deps:
+      - stages/baseline_features.py
+      - model/__init__.py
+      - model/baseline.py
+      - model/baselines/__init__.py
+      - model/baselines/common.py
+      - model/baselines/grip.py
+      - model/baselines/grip_features.py
+      - model/baselines/grip_net.py
+      - model/baselines/manipnet.py
+      - model/baselines/manipnet_features.py
+      - model/baselines/manipnet_net.py
+      - model/baselines/runs.py
+      - model/baselines/settings.py
+      - model/baselines/toch.py
+      - model/baselines/toch_field.py
+      - model/baselines/toch_fit.py
+      - model/baselines/toch_net.py
+      - model/dataset.py
+      - model/device.py
+      - model/disp_net.py
+      - model/distributed.py
+      - model/fit_mano.py
+      - model/inference_params.py
+      - model/init_net.py
+      - model/model_inputs.py
+      - model/model_io.py
+      - model/network_runners.py
+      - model/pointnet.py
+      - model/predictions.py
+      - model/predictor.py
+      - model/sensor_inputs.py
+      - model/train.py
+      - model/trajectory.py
+      - pipeline/__init__.py
+      - pipeline/atomic.py
+      - pipeline/data/__init__.py
+      - pipeline/data/feature_cache.py
+      - pipeline/data/frames.py
+      - pipeline/data/grab.py
+      - pipeline/data/mesh_file.py
+      - pipeline/data/objects.py
+      - pipeline/data/records.py
+      - pipeline/data/sensor_cache.py
+      - pipeline/data/splits.py
+      - pipeline/data/user_files.py
+      - pipeline/errors.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/distance_grid.py
+      - pipeline/geometry/kabsch.py
+      - pipeline/geometry/mirror.py
+      - pipeline/geometry/object_field.py
+      - pipeline/geometry/object_frame.py
+      - pipeline/geometry/resample.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/sensors.py
+      - pipeline/geometry/trajectory_feature.py
+      - pipeline/hand/__init__.py
+      - pipeline/hand/ik.py
+      - pipeline/hand/joints.py
+      - pipeline/hand/kinematic_tree.py
+      - pipeline/hand/layer.py
+      - pipeline/hand/lbs.py
+      - pipeline/hand/mirror.py
+      - pipeline/hand/model_file.py
+      - pipeline/parallel.py
+      - pipeline/params.py
+      - pipeline/safe_pickle.py
+      - stages/__init__.py
+      - stages/stage.py
+      - data/frames
+      - data/cube/objects.parquet
+      - ${hand.model_path}
+      params:
+      - parallel
+      - hand.model_path
+      - baseline_features.workers
+      - baseline_features.${item}
+      outs:
+      - data/baseline_features/${item}
+      metrics:
+      - metrics/baseline_features/${item}.json:
+          cache: false
+  train_baseline:
+    foreach: *id001
+    do:
+      cmd: python -m stages.train_baseline ${item}
+      deps:
+      - stages/train_baseline.py
+      - model/__init__.py
+      - model/baseline.py
+      - model/baselines/__init__.py
+      - model/baselines/common.py
+      - model/baselines/grip.py
+      - model/baselines/grip_features.py
+      - model/baselines/grip_net.py
+      - model/baselines/manipnet.py
+      - model/baselines/manipnet_features.py
+      - model/baselines/manipnet_net.py
+      - model/baselines/settings.py
+      - model/baselines/toch.py
+      - model/baselines/toch_field.py
+      - model/baselines/toch_fit.py
+      - model/baselines/toch_net.py
+      - model/dataset.py
+      - model/device.py
+      - model/disp_net.py
+      - model/distributed.py
+      - model/fit_mano.py
+      - model/inference_params.py
+      - model/init_net.py
+      - model/model_inputs.py
+      - model/model_io.py
+      - model/network_runners.py
+      - model/pointnet.py
+      - model/predictions.py
+      - model/predictor.py
+      - model/sensor_inputs.py
+      - model/train.py
+      - model/trajectory.py
+      - pipeline/__init__.py
+      - pipeline/atomic.py
+      - pipeline/data/__init__.py
+      - pipeline/data/feature_cache.py
+      - pipeline/data/frames.py
+      - pipeline/data/grab.py
+      - pipeline/data/mesh_file.py
+      - pipeline/data/objects.py
+      - pipeline/data/records.py
+      - pipeline/data/sensor_cache.py
+      - pipeline/data/splits.py
+      - pipeline/data/user_files.py
+      - pipeline/errors.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/distance_grid.py
+      - pipeline/geometry/kabsch.py
+      - pipeline/geometry/mirror.py
+      - pipeline/geometry/object_field.py
+      - pipeline/geometry/object_frame.py
+      - pipeline/geometry/resample.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/sensors.py
+      - pipeline/geometry/trajectory_feature.py
+      - pipeline/hand/__init__.py
+      - pipeline/hand/ik.py
+      - pipeline/hand/joints.py
+      - pipeline/hand/kinematic_tree.py
+      - pipeline/hand/layer.py
+      - pipeline/hand/lbs.py
+      - pipeline/hand/mirror.py
+      - pipeline/hand/model_file.py
+      - pipeline/parallel.py
+      - pipeline/params.py
+      - pipeline/safe_pickle.py
+      - stages/__init__.py
+      - stages/stage.py
+      - data/frames
+      - data/cube/objects.parquet
+      - data/baseline_features/${item}
+      - ${hand.model_path}
+      params:
+      - hand.model_path
+      - baseline_features.${item}
+      - baselines.${item}
+      outs:
+      - models/baselines/${item}.pt
+      metrics:
+      - metrics/train_baseline/${item}.json:
+          cache: false
+      plots:
+      - dvclive/baselines/${item}:
+          x: step
+          cache: false
+  predict_baseline:
+    foreach: *id001
+    do:
+      cmd: python -m stages.predict_baseline ${item}
+      deps:
+      - stages/predict_baseline.py
+      - model/__init__.py
+      - model/baseline.py
+      - model/baselines/__init__.py
+      - model/baselines/common.py
+      - model/baselines/grip.py
+      - model/baselines/grip_features.py
+      - model/baselines/grip_net.py
+      - model/baselines/manipnet.py
+      - model/baselines/manipnet_features.py
+      - model/baselines/manipnet_net.py
+      - model/baselines/runs.py
+      - model/baselines/settings.py
+      - model/baselines/toch.py
+      - model/baselines/toch_field.py
+      - model/baselines/toch_fit.py
+      - model/baselines/toch_net.py
+      - model/dataset.py
+      - model/device.py
+      - model/disp_net.py
+      - model/distributed.py
+      - model/fit_mano.py
+      - model/inference_params.py
+      - model/init_net.py
+      - model/model_inputs.py
+      - model/model_io.py
+      - model/network_runners.py
+      - model/pointnet.py
+      - model/predictions.py
+      - model/predictor.py
+      - model/sensor_inputs.py
+      - model/train.py
+      - model/trajectory.py
+      - pipeline/__init__.py
+      - pipeline/atomic.py
+      - pipeline/data/__init__.py
+      - pipeline/data/feature_cache.py
+      - pipeline/data/frames.py
+      - pipeline/data/grab.py
+      - pipeline/data/mesh_file.py
+      - pipeline/data/objects.py
+      - pipeline/data/records.py
+      - pipeline/data/sensor_cache.py
+      - pipeline/data/splits.py
+      - pipeline/data/user_files.py
+      - pipeline/errors.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/distance_grid.py
+      - pipeline/geometry/kabsch.py
+      - pipeline/geometry/mirror.py
+      - pipeline/geometry/object_field.py
+      - pipeline/geometry/object_frame.py
+      - pipeline/geometry/resample.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/sensors.py
+      - pipeline/geometry/trajectory_feature.py
+      - pipeline/hand/__init__.py
+      - pipeline/hand/ik.py
+      - pipeline/hand/joints.py
+      - pipeline/hand/kinematic_tree.py
+      - pipeline/hand/layer.py
+      - pipeline/hand/lbs.py
+      - pipeline/hand/mirror.py
+      - pipeline/hand/model_file.py
+      - pipeline/parallel.py
+      - pipeline/params.py
+      - pipeline/safe_pickle.py
+      - stages/__init__.py
+      - stages/stage.py
+      - data/frames
+      - data/cube/objects.parquet
+      - data/baseline_features/${item}
+      - models/baselines/${item}.pt
+      - ${hand.model_path}
+      params:
+      - hand.model_path
+      - predict.splits
+      - baseline_features.${item}
+      - baselines.${item}
+      outs:
+      - data/baseline_predictions/${item}
+      metrics:
+      - metrics/predict_baseline/${item}.json:
+          cache: false
+  fit_baseline:
+    foreach: *id001
+    do:
+      cmd: python -m stages.fit_baseline ${item}
+      deps:
+      - stages/fit_baseline.py
+      - model/__init__.py
+      - model/baseline.py
+      - model/baselines/__init__.py
+      - model/baselines/common.py
+      - model/dataset.py
+      - model/device.py
+      - model/disp_net.py
+      - model/fit_mano.py
+      - model/inference_params.py
+      - model/init_net.py
+      - model/model_inputs.py
+      - model/model_io.py
+      - model/network_runners.py
+      - model/pointnet.py
+      - model/predictions.py
+      - model/predictor.py
+      - model/sensor_inputs.py
+      - model/trajectory.py
+      - pipeline/__init__.py
+      - pipeline/atomic.py
+      - pipeline/data/__init__.py
+      - pipeline/data/feature_cache.py
+      - pipeline/data/frames.py
+      - pipeline/data/grab.py
+      - pipeline/data/mesh_file.py
+      - pipeline/data/objects.py
+      - pipeline/data/records.py
+      - pipeline/data/sensor_cache.py
+      - pipeline/data/splits.py
+      - pipeline/data/user_files.py
+      - pipeline/errors.py
+      - pipeline/geometry/__init__.py
+      - pipeline/geometry/distance_grid.py
+      - pipeline/geometry/kabsch.py
+      - pipeline/geometry/mirror.py
+      - pipeline/geometry/object_field.py
+      - pipeline/geometry/object_frame.py
+      - pipeline/geometry/resample.py
+      - pipeline/geometry/rotations.py
+      - pipeline/geometry/sensors.py
+      - pipeline/geometry/trajectory_feature.py
+      - pipeline/hand/__init__.py
+      - pipeline/hand/ik.py
+      - pipeline/hand/joints.py
+      - pipeline/hand/kinematic_tree.py
+      - pipeline/hand/layer.py
+      - pipeline/hand/lbs.py
+      - pipeline/hand/mirror.py
+      - pipeline/hand/model_file.py
+      - pipeline/parallel.py
+      - pipeline/params.py
+      - pipeline/safe_pickle.py
+      - stages/__init__.py
+      - stages/stage.py
+      - data/baseline_predictions/${item}
+      - data/frames
+      - ${hand.model_path}
+      params:
+      - parallel
+      - hand.model_path
+      - fit_mano
+      outs:
+      - data/baseline_fits/${item}
+      metrics:
+      - metrics/fit_baseline/${item}.json:
+          cache: false
   evaluate:
     cmd: python -m stages.evaluate
     deps:
     - stages/evaluate.py
     - model/__init__.py
     - model/baseline.py
+    - model/baselines/__init__.py
+    - model/baselines/common.py
     - model/clips.py
     - model/dataset.py
     - model/device.py
@@ -745,6 +1088,7 @@ stages:
     - model/inference_params.py
     - model/init_net.py
     - model/model_inputs.py
+    - model/model_io.py
     - model/network_runners.py
     - model/pointnet.py
     - model/predictions.py
@@ -797,6 +1141,9 @@ stages:
     - stages/__init__.py
     - stages/stage.py
     - data/fits
+    - data/baseline_fits/toch
+    - data/baseline_fits/manipnet
+    - data/baseline_fits/grip
     - data/frames
     - ${hand.model_path}
     params:
@@ -805,6 +1152,89 @@ stages:
     - evaluate
     outs:
     - plots/predict
+    - reports/segment_scores.json:
+        cache: false
     metrics:
     - metrics/eval.json:
+        cache: false
+  tables:
+    cmd: python -m stages.tables
+    deps:
+    - stages/tables.py
+    - model/__init__.py
+    - model/ablations.py
+    - model/baseline.py
+    - model/baselines/__init__.py
+    - model/baselines/common.py
+    - model/dataset.py
+    - model/device.py
+    - model/disp_net.py
+    - model/fit_mano.py
+    - model/inference_params.py
+    - model/init_net.py
+    - model/model_inputs.py
+    - model/model_io.py
+    - model/network_runners.py
+    - model/pointnet.py
+    - model/predictions.py
+    - model/predictor.py
+    - model/report_tables.py
+    - model/scoring.py
+    - model/sensor_inputs.py
+    - model/trajectory.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/data/user_files.py
+    - pipeline/errors.py
+    - pipeline/evaluation/__init__.py
+    - pipeline/evaluation/collision.py
+    - pipeline/evaluation/inside.py
+    - pipeline/evaluation/metrics.py
+    - pipeline/evaluation/seal.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
+    - metrics/eval.json
+    - reports/segment_scores.json
+    - reports/ablations
+    params:
+    - train_init
+    - train_disp
+    - predict
+    - fit_mano
+    - baseline_features
+    - baselines
+    outs:
+    - reports/tables.md:
+        cache: false
+    - reports/plots:
         cache: false

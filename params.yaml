@@ -180,3 +180,74 @@ evaluate:
   video_splits: [test]      # splits whose drawn segments also get an MP4 (ground truth | full | init_only)
   workers: 2                # processes (one object's segments each; one drawn segment each)
   threads: 1
+
+# The paper's Table 1 baselines (model/baselines/; facts: ../shared/BASELINES.md), CPU-sized,
+# trained on the same data and splits, fitted and scored by the same fit_mano and evaluate code.
+# Each method's settings are split: baseline_features.<method> (what its cached features depend
+# on: stage baseline_features) and baselines.<method> (network, training, inference).
+baseline_features:
+  workers: 2               # processes of the extraction (one object's segments each)
+  manipnet:
+    fps: 30.0                 # the frames cache's rate
+    traj_samples: 21          # trajectory samples over t-traj_span .. t+traj_span
+    traj_span: 0.5            # s
+    grid_cells: 10            # ambient grid: cells per side
+    grid_side: 0.18           # ambient grid: cube side (m)
+    grid_palm_offset: 0.04    # grid centre: rest middle knuckle + this toward the palm (m)
+    grid_finger_offset: 0.02  # ... + this along the fingers (m)
+    ray_vertices: 100         # palm-side vertices of the ray sensor
+    sensor_times: 6           # ray/distance sensors at this many times over t .. t+sensor_span
+    sensor_span: 0.5          # s
+    ray_far: 0.1              # ray sensor clamp outside (m)
+    ray_inside: 0.02          # ray sensor clamp inside (as -ray_inside, m)
+    dist_far: 0.1             # joint distance clamp (m)
+  grip:
+    bps_points: 256          # BPS basis points, uniform in the palm-side half ball
+    bps_radius: 0.2          # m, radius of that half ball (centred at the mean hand's middle knuckle)
+    bps_seed: 0              # seed of the basis
+    object_points: 2048      # first points of the object sample every distance is measured to (GRIP: 2048)
+    n_field: 99              # farthest-point hand vertices: features exp(-50 d) and the interaction field
+    horizon: 10              # frames t..t+9 of the mean vertex distance and its velocity
+
+baselines:
+  manipnet:
+    contact_far: 0.03         # output contact value: clamp(d, 0, contact_far) / contact_far
+    encoder: 256              # each encoder's width (concatenated: 3x = 768)
+    layers: 3                 # dense-residual layers
+    dropout: 0.1              # on the hidden layers
+    pose_noise: 2.0           # training noise on the current pose, in its standard deviations (chosen on val)
+    epochs: 6
+    batch_size: 256
+    lr: 0.001
+    eta_min: 1.0e-05          # cosine annealing floor (t0 = epochs)
+    seed: 0
+    select_best: false        # keep the lowest teacher-forced val loss (false: the last epoch; the rollout
+                              # error kept falling while that loss rose, chosen on val)
+    threads: 2                # torch threads for training (predict always runs on 1)
+    warmup_steps: 0           # predictions at frame 0 refining the start pose
+  grip:
+    width: 512               # CNet encoder/decoder width
+    latent: 64               # CNet per-frame latent
+    cnet_blocks: 1           # residual blocks (Linear-BN-LeakyReLU 0.2) in the encoder and in the decoder
+    dropout: 0.3             # after CNet's encoder blocks
+    rnet_verts: 256          # CNet-mesh vertices whose exp(-50 d) RNet reads
+    rnet_width: 512          # RNet width
+    rnet_blocks: 2           # RNet residual blocks
+    loss_verts: 256          # vertices of the vertex L1 losses (farthest-point prefix, >= n_field, rnet_verts)
+    w_pose: 1.0              # weight: MSE of the 15 joint rotation matrices
+    w_field: 1.0             # weight: L1 of the interaction field vs exp(-50 d_gt)
+    w_vert: 1.0              # weight: L1 of the vertices (cm)
+    w_contact: 1.0           # weight: L1 of the n_field vertices weighted by exp(-50 d_gt) (cm)
+    blend_sharpness: 100.0   # RNet target w = sigmoid(blend_sharpness * (blend_distance - min d_gt)), 1/m
+    blend_distance: 0.1      # m
+    window: 12               # CNet window frames [t-1 .. t+10]; prediction reads position 1
+    train_stride: 12         # frames between CNet's training windows
+    rnet_stride: 2           # RNet trains on every 2nd train frame
+    cnet_epochs: 5
+    rnet_epochs: 2
+    batch_size: 64           # CNet windows per batch
+    rnet_batch_size: 256     # RNet frames per batch
+    lr: 0.001                # Adam
+    eta_min: 5.0e-5          # cosine decay over each net's epochs down to this
+    seed: 0
+    threads: 2               # torch intra-op threads

@@ -292,6 +292,23 @@ def cmd_view(args: argparse.Namespace) -> int:
     return serve(catalog, args.host, args.port)
 
 
+def cmd_ablations(args: argparse.Namespace) -> int:
+    import logging
+
+    from gears.ablations import run_ablations
+    from model.ablations import ROWS
+
+    if args.list:
+        for row in ROWS:
+            print(f"{row.name:16} {row.label:34} " + ", ".join(f"{k}={v}" for k, v in row.overrides))
+        return 0
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    ran = run_ablations(".", args.rows)
+    print(f"ran {len(ran)} row(s){': ' + ', '.join(ran) if ran else ''}; records in reports/ablations/ "
+          f"(then `dvc repro tables` writes Table 3 into reports/tables.md)")
+    return 0
+
+
 def cmd_bench_predict(args: argparse.Namespace) -> int:
     from gears.bench.predict import run_predict_bench
 
@@ -407,6 +424,11 @@ def build_parser() -> argparse.ArgumentParser:
     vw.add_argument("--port", type=int, default=8080, help="port (the next free one when taken)")
     vw.set_defaults(func=cmd_view)
 
+    ab = sub.add_parser("ablations", help="the paper's Table 3: each ablation retrained as a DVC experiment "
+                                          "(resumable; `make tables`)")
+    ab.add_argument("--rows", nargs="+", default=None, help="rows to run (default: all; see --list)")
+    ab.add_argument("--list", action="store_true", help="print the rows and their params overrides")
+    ab.set_defaults(func=cmd_ablations)
     bench = sub.add_parser("bench", help="benchmarks that print figures").add_subparsers(dest="bench_command",
                                                                                         required=True)
     sensors = bench.add_parser("sensors", help="cube + sphere extraction vs the published way; cache size")

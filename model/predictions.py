@@ -118,7 +118,9 @@ def split_sequences(frames_dir: Path, split: str) -> pd.DataFrame:
     return seqs[seqs["split"] == split].sort_values("sequence").reset_index(drop=True)
 
 
-def _rows(variant: str, name: str, values: dict[str, np.ndarray]) -> pa.Table:
+def variant_rows(variant: str, name: str, values: dict[str, np.ndarray]) -> pa.Table:
+    """One segment's rows of a predictions or fits file: variant, sequence, frame and a flat
+    column per array of ``values`` (each (T, ...))."""
     t = len(next(iter(values.values())))
     cols = {"variant": pa.array([variant] * t), "sequence": pa.array([name] * t),
             "frame": pa.array(np.arange(t, dtype=np.int32))}
@@ -155,7 +157,7 @@ def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: s
                                           cube=(seg.cube, seg.cube_valid))
         row = {"sequence": seg.name, "object": obj_name, "frames": len(seg.traj)}
         for variant, local in (("full", joints.full), ("init_only", joints.init)):
-            tables.append(_rows(variant, seg.name, {"joints": to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))
+            tables.append(variant_rows(variant, seg.name, {"joints": to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))
             error = np.linalg.norm(local - seg.joints_local, axis=-1)
             row[f"{variant}_mpjpe_mm"] = float(error.mean() * 1e3)
             row[f"{variant}_mpjpe20_mm"] = float(error[:, 1:].mean() * 1e3)
@@ -225,8 +227,9 @@ class _FitJob:
     frames_dir: Path
     predictions_path: Path
     seqs: pd.DataFrame
-    mean_pose: np.ndarray
+    mean_pose: np.ndarray | None
     fit_params: FitParams
+    variants: tuple[str, ...] = NETWORK_VARIANTS
 
     def __call__(self, rows: list[int]) -> list[tuple[int, list[pa.Table], list[dict]]]:
         preds = read_variant_table(self.predictions_path, "predictions").set_index(["variant", "sequence"])
@@ -240,38 +243,44 @@ class _FitJob:
             n = len(seg.traj)
             track = ObjectTrack.from_mesh(mesh, seg.scene.object_rot, seg.scene.object_transl)
             tables, stats = [], []
-            for variant in NETWORK_VARIANTS:
+            for variant in self.variants:
                 if (variant, seg.name) not in preds.index:
                     raise CacheError(f"{self.predictions_path}: no {variant} prediction for {seg.name} (rerun predict)")
                 target = preds.loc[(variant, seg.name), "joints"].reshape(n, 21, 3)
                 fit = fit_hand(self.hand, target, self.fit_params, track)
-                tables.append(_rows(variant, seg.name, {
+                tables.append(variant_rows(variant, seg.name, {
                     "global_orient": fit.global_orient.numpy(), "hand_pose": fit.hand_pose.numpy(),
                     "transl": fit.transl.numpy(), "betas": np.broadcast_to(fit.betas.numpy(), (n, fit.betas.shape[0])),
                     "joints": fit.joints.numpy()}))
                 stats.append({"variant": variant, "sequence": seg.name, "frames": n, "fit_error_mm": fit.joint_error_mm})
+            if self.mean_pose is None:
+                out.append((i, tables, stats))
+                continue
             orient, pose, betas, transl = mean_pose_parameters(self.hand, self.mean_pose, seg.scene.wrist_pos,
                                                                seg.global_orient)
             with torch.no_grad():
                 joints = self.hand(*(torch.as_tensor(x, dtype=dtype) for x in (orient, pose, np.tile(betas, (n, 1)),
                                                                                 transl))).joints.numpy()
-            tables.append(_rows("baseline", seg.name, {"global_orient": orient, "hand_pose": pose, "transl": transl,
+            tables.append(variant_rows("baseline", seg.name, {"global_orient": orient, "hand_pose": pose, "transl": transl,
                                                        "betas": np.broadcast_to(betas, (n, len(betas))), "joints": joints}))
             out.append((i, tables, stats))
         return out
 
 
 def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | Path, split: str,
-              mean_pose: np.ndarray, out_path: str | Path, fit_params: FitParams = FitParams(),
-              workers: int = 1, parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
-    """MANO fits (right ``hand``) of each network variant's joints, kept out of the segment's
-    object by the penetration term (``fit_params.penetration``), plus the baseline (placed,
-    not fitted), for every segment of ``split`` written to ``out_path``; returns rows of the
-    fitted variants (variant, sequence, frames, fit_error_mm). ``workers`` > 1 fits the
+              mean_pose: np.ndarray | None, out_path: str | Path, fit_params: FitParams = FitParams(),
+              workers: int = 1, parallel: ParallelParams = ParallelParams(),
+              variants: tuple[str, ...] = NETWORK_VARIANTS) -> pd.DataFrame:
+    """MANO fits (right ``hand``) of each of ``variants``' joints (GEARS's network variants,
+    or a Table 1 method's), kept out of the segment's object by the penetration term
+    (``fit_params.penetration``), plus, unless ``mean_pose`` is None, the trivial baseline
+    (placed, not fitted), for every segment of ``split`` written to ``out_path``; returns rows
+    of the fitted variants (variant, sequence, frames, fit_error_mm). ``workers`` > 1 fits the
     objects' segment groups in that many processes, or on Ray (``parallel``; same file as with one)."""
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
-    job = _FitJob(hand, frames_dir, Path(predictions_path), seqs, np.asarray(mean_pose), fit_params)
+    job = _FitJob(hand, frames_dir, Path(predictions_path), seqs, None if mean_pose is None else np.asarray(mean_pose),
+                  fit_params, tuple(variants))
     done = map_segment_groups(job, seqs, workers, f"fit_mano {split}", fit_params.threads, parallel)
     write_row_groups(Path(out_path), [t for _, tables, _ in done for t in tables], "fits")
     return pd.DataFrame([s for _, _, stats in done for s in stats])

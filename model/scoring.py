@@ -50,13 +50,13 @@ class _ScoreJob:
 
     hand_data: HandModelData
     frames_dir: Path
-    fits_path: Path
+    fits_paths: tuple[Path, ...]
     seqs: pd.DataFrame
     iv_pitch: float
     variants: tuple[str, ...]
 
     def __call__(self, rows: list[int]) -> list[tuple[int, list[dict]]]:
-        fits = read_variant_table(self.fits_path, "fits").set_index(["variant", "sequence"])
+        fits = pd.concat([read_variant_table(p, "fits") for p in self.fits_paths]).set_index(["variant", "sequence"])
         hand = HandModel(self.hand_data, dtype=torch.float64)
         first = self.seqs.iloc[rows[0]]
         key = (str(first["object"]), bool(first["mirrored"]))
@@ -70,7 +70,8 @@ class _ScoreJob:
             scored = []
             for variant in self.variants:
                 if (variant, seg.name) not in fits.index:
-                    raise CacheError(f"{self.fits_path}: no {variant} fit for {seg.name} (rerun fit_mano)")
+                    raise CacheError(f"{', '.join(map(str, self.fits_paths))}: no {variant} fit for {seg.name} "
+                                     f"(rerun fit_mano)")
                 pred_v, pred_j = fitted_hand(hand, fits.loc[(variant, seg.name)])
                 res = evaluate_sequence(pred_v, gt_v, pred_j, gt_j, self.hand_data.faces, obj, seg.scene.object_rot,
                                         seg.scene.object_transl, iv_pitch=self.iv_pitch)
@@ -81,16 +82,18 @@ class _ScoreJob:
         return out
 
 
-def score_split(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path, split: str = "test",
+def score_split(hand_data: HandModelData, frames_dir: str | Path, fits_path: str | Path | list, split: str = "test",
                 iv_pitch: float = IV_PITCH, variants: tuple[str, ...] = VARIANTS, workers: int = 1,
                 threads: int = 1, parallel: ParallelParams = ParallelParams()) -> pd.DataFrame:
     """Per (variant, segment): object, frames and the per-frame metric arrays
     (``<metric>_per_frame``) of :func:`evaluate_sequence`, plus the segment means; rows in
-    segment order. ``workers`` > 1 scores the objects' segment groups in that many
+    segment order. ``fits_path``: one fits file or a list of them (GEARS's and each Table 1
+    method's; every variant in exactly one). ``workers`` > 1 scores the objects' segment groups in that many
     processes (``threads`` torch threads each), or on Ray (``parallel``); the rows are the same."""
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
-    job = _ScoreJob(hand_data, frames_dir, Path(fits_path), seqs, iv_pitch, tuple(variants))
+    paths = tuple(Path(p) for p in (fits_path if isinstance(fits_path, (list, tuple)) else [fits_path]))
+    job = _ScoreJob(hand_data, frames_dir, paths, seqs, iv_pitch, tuple(variants))
     done = map_segment_groups(job, seqs, workers, f"evaluate {split}", threads, parallel)
     return pd.DataFrame([row for _, rows in done for row in rows])
 
@@ -113,25 +116,34 @@ def pooled_metrics(rows: pd.DataFrame) -> dict:
     return out
 
 
-def paired_difference(scores: pd.DataFrame, variant: str = "full", reference: str = "init_only",
-                      rounds: int = 2000, seed: int = 0) -> dict:
-    """Pooled metric of ``variant`` minus that of ``reference`` over the same segments, with
-    a 95 % interval from a paired bootstrap over segments (``rounds`` resamples of the
-    segments with replacement, both variants on the same draw; seeded). Returns {metric:
-    {"diff", "ci95": [lo, hi]}}; None where a metric is undefined."""
-    names = sorted(set(scores.loc[scores["variant"] == variant, "sequence"])
-                   & set(scores.loc[scores["variant"] == reference, "sequence"]))
+def segment_sums(scores: pd.DataFrame, variant: str) -> dict[str, dict[str, list[float]]]:
+    """Per segment of ``variant``: {sequence: {metric: [sum, count]}} of its finite per-frame
+    values -- what a pooled metric and a paired bootstrap over segments need (JSON-ready)."""
+    rows = scores[scores["variant"] == variant]
+    out = {}
+    for _, r in rows.iterrows():
+        out[str(r["sequence"])] = {}
+        for k in METRIC_KEYS:
+            v = np.asarray(r[f"{k}_per_frame"], np.float64)
+            out[str(r["sequence"])][k] = [float(np.nansum(v)), int(np.isfinite(v).sum())]
+    return out
+
+
+def paired_bootstrap(a: dict[str, dict[str, list[float]]], b: dict[str, dict[str, list[float]]],
+                     rounds: int = 2000, seed: int = 0) -> dict:
+    """Pooled metric of ``a`` minus that of ``b`` (each :func:`segment_sums`) over their common
+    segments, with a 95 % interval from a paired bootstrap over segments (``rounds``
+    resamples of the segments with replacement, both on the same draw; seeded). Returns
+    {metric: {"diff", "ci95": [lo, hi]}}; None where a metric is undefined."""
+    names = sorted(set(a) & set(b))
     if not names:
         return {k: None for k in METRIC_KEYS}
     rng = np.random.default_rng(seed)
     draws = rng.integers(0, len(names), (rounds, len(names)))
     out = {}
     for k in METRIC_KEYS:
-        per = {v: scores[scores["variant"] == v].set_index("sequence")[f"{k}_per_frame"] for v in (variant, reference)}
-        # per segment: the sum and count of the finite per-frame values, so that a resample pools frames
-        sums = np.array([[np.nansum(np.asarray(per[v][n], np.float64)) for n in names] for v in (variant, reference)])
-        counts = np.array([[np.isfinite(np.asarray(per[v][n], np.float64)).sum() for n in names]
-                           for v in (variant, reference)])
+        sums = np.array([[side[n][k][0] for n in names] for side in (a, b)])
+        counts = np.array([[side[n][k][1] for n in names] for side in (a, b)], np.float64)
         if (counts.sum(1) == 0).any():
             out[k] = None
             continue
@@ -143,17 +155,29 @@ def paired_difference(scores: pd.DataFrame, variant: str = "full", reference: st
     return out
 
 
+def paired_difference(scores: pd.DataFrame, variant: str = "full", reference: str = "init_only",
+                      rounds: int = 2000, seed: int = 0) -> dict:
+    """Pooled metric of ``variant`` minus that of ``reference`` over the same segments of
+    ``scores``, with its paired bootstrap interval (:func:`paired_bootstrap`)."""
+    return paired_bootstrap(segment_sums(scores, variant), segment_sums(scores, reference), rounds, seed)
+
+
 def summary(scores: pd.DataFrame) -> dict:
-    """The layout of an eval JSON (one split): per variant the pooled metrics, then
+    """The layout of an eval JSON (one split): per variant the pooled metrics (GEARS's
+    variants first, then any other, e.g. the Table 1 methods, in the order scored), then
     ``per_object`` {object: {variant: metrics}}, ``full_minus_init_only``
-    (:func:`paired_difference`), ``frames`` and ``sequences`` (counted once), and
+    (:func:`paired_difference`), ``minus_full`` {variant: that variant minus ``full``, for
+    every other variant}, ``frames`` and ``sequences`` (counted once), and
     ``ciou_frames`` {"set": which frames every C-IoU is over, "count": how many}."""
-    variants = [v for v in VARIANTS if v in set(scores["variant"])]
+    present = list(dict.fromkeys(scores["variant"]))
+    variants = [v for v in VARIANTS if v in present] + [v for v in present if v not in VARIANTS]
     out: dict = {v: pooled_metrics(scores[scores["variant"] == v]) for v in variants}
     out["per_object"] = {obj: {v: pooled_metrics(g[g["variant"] == v]) for v in variants}
                          for obj, g in sorted(scores.groupby("object"), key=lambda kv: kv[0])}
     if {"full", "init_only"} <= set(variants):
         out["full_minus_init_only"] = paired_difference(scores)
+    if "full" in variants and len(variants) > 1:
+        out["minus_full"] = {v: paired_difference(scores, v, "full") for v in variants if v != "full"}
     first = scores[scores["variant"] == variants[0]]
     out["frames"] = int(first["frames"].sum())
     out["sequences"] = int(len(first))

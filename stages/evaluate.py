@@ -2,18 +2,23 @@
 metrics/eval.json.
 
 Scores the ``full``, ``init_only`` and ``baseline`` fits of each of ``evaluate.splits``
-against the ground-truth meshes (:mod:`model.scoring`), overall and per object. Both default
+(data/fits) and those of the paper's Table 1 methods (data/baseline_fits/{toch,manipnet,grip})
+against the ground-truth meshes (:mod:`model.scoring`), overall and per object, each
+variant against ``full`` with a paired bootstrap interval (``minus_full``). Both default
 splits are held-out objects: ``val`` is where every choice (weights, epochs, sizes) is made,
 ``test`` is for the final results only. metrics/eval.json holds one
 :func:`model.scoring.summary` per split, keyed by split (``dvc metrics show`` lists
 ``val.full.mpjpe_mm``, ``test.full.mpjpe_mm``, ...). For a few segments of each split,
 plots/predict/{split}/ gets PNG stills of the ground truth beside each variant and an MP4
 of the whole segment for the ``video_splits`` (ground truth | full | init_only, object in contact colours)
-(:mod:`model.segment_renders`).
+(:mod:`model.segment_renders`). reports/segment_scores.json keeps, per split, variant and
+segment, each metric's sum and count over frames (:func:`model.scoring.segment_sums`): what
+a paired interval against another run's scores needs (``make tables``, Table 3).
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -21,10 +26,12 @@ from pathlib import Path
 
 import torch
 
+from model.baselines.common import METHODS
 from model.model_inputs import frames_fps
-from model.scoring import score_split, summary
+from model.predictions import VARIANTS
+from model.scoring import score_split, segment_sums, summary
 from model.segment_renders import render_split
-from pipeline.atomic import atomic_dir
+from pipeline.atomic import atomic_dir, atomic_write_text
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
@@ -32,8 +39,10 @@ from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
 FITS_DIR = Path("data/fits")
+BASELINE_FITS = Path("data/baseline_fits")
 METRICS = Path("metrics/eval.json")
 PLOTS = Path("plots/predict")
+SEGMENT_SCORES = Path("reports/segment_scores.json")
 
 
 @dataclass(frozen=True)
@@ -66,17 +75,21 @@ def run(params: dict, timings: dict) -> dict:
         raise ParamsError(f"params.yaml: evaluate.video_splits must be among evaluate.splits {list(cfg.splits)}, "
                           f"got {list(cfg.video_splits)}")
     out: dict = {}
+    segments: dict = {}
     with atomic_dir(PLOTS) as plots:
         for split in cfg.splits:
             t0 = time.perf_counter()
             fits = FITS_DIR / f"{split}.parquet"
-            scores = score_split(hand_data, FRAMES_DIR, fits, split, cfg.iv_pitch, workers=cfg.workers,
-                                 threads=cfg.threads, parallel=parallel)
+            scores = score_split(hand_data, FRAMES_DIR, [fits] + [BASELINE_FITS / m / f"{split}.parquet" for m in METHODS],
+                                 split, cfg.iv_pitch, VARIANTS + METHODS, workers=cfg.workers, threads=cfg.threads,
+                                 parallel=parallel)
             out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
+            segments[split] = {v: segment_sums(scores, v) for v in dict.fromkeys(scores["variant"])}
             (plots / split).mkdir()
             render_split(hand_data, FRAMES_DIR, fits, plots / split, split, fps, cfg.render_sequences,
                          cfg.render_frames, split in cfg.video_splits, cfg.workers, cfg.threads, parallel)
             timings[split] = round(time.perf_counter() - t0, 1)
+    atomic_write_text(SEGMENT_SCORES, json.dumps(segments, sort_keys=True) + "\n")
     return out
 
 

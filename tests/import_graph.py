@@ -25,7 +25,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("pipeline", "model", "stages", "gears")
-STAGE_CMD = re.compile(r"^python -m (stages\.\w+)$")
+STAGE_CMD = re.compile(r"^python -m (stages\.\w+)(?: [\w${}]+)?$")
 
 
 def module_path(module: str, root: Path = ROOT) -> Path | None:
@@ -113,8 +113,17 @@ def code_files(root: Path = ROOT) -> list[Path]:
 
 
 def read_stages(root: Path = ROOT) -> dict:
-    """dvc.yaml's ``stages`` mapping."""
-    return yaml.safe_load((root / "dvc.yaml").read_text())["stages"]
+    """dvc.yaml's ``stages`` mapping, each ``foreach`` stage expanded to ``name@item`` stages
+    (``${item}`` substituted)."""
+    out = {}
+    for name, stage in yaml.safe_load((root / "dvc.yaml").read_text())["stages"].items():
+        if "foreach" not in stage:
+            out[name] = stage
+            continue
+        for item in stage["foreach"]:
+            text = yaml.safe_dump(stage["do"]).replace("${item}", str(item))
+            out[f"{name}@{item}"] = yaml.safe_load(text)
+    return out
 
 
 def stage_module(stage: dict) -> str:
@@ -154,6 +163,7 @@ def write_code_deps(root: Path = ROOT) -> list[str]:
     doc = yaml.safe_load((root / "dvc.yaml").read_text())
     changed = []
     for name, stage in doc["stages"].items():
+        stage = stage.get("do", stage)   # a foreach stage: its template
         deps = stage.get("deps", [])
         new = code_deps(stage_module(stage), root) + [d for d in deps if not is_code_dep(d)]
         if new != deps:

@@ -16,6 +16,7 @@ import pytest
 import yaml
 from dvc.repo import Repo
 
+from gears.ablations import run_ablations
 from pipeline.hand.model_file import read_hand_model
 from pipeline.hand.open_hand.build import build_open_hand
 from tests.import_graph import import_closure, read_stages, stage_module
@@ -49,6 +50,11 @@ def repo_copy(tmp_path, monkeypatch):
     params["init_joints"].update(train_mode="none")   # the primitives are all train objects: no val to calibrate on
     params["predict"].update(splits=["train"])        # ... and no test objects: score the train split
     params["evaluate"].update(splits=["train"], render_sequences=1, video_splits=["train"])
+    params["baseline_features"].update(workers=1)
+    params["baseline_features"]["grip"].update(bps_points=32)
+    params["baselines"]["grip"].update(cnet_epochs=1, rnet_epochs=1, width=32, rnet_width=32, threads=1)
+    params["baselines"]["manipnet"].update(epochs=1, encoder=32, threads=1)
+    params["baselines"]["toch"].update(epochs=1, threads=1)
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -61,7 +67,10 @@ def repo_copy(tmp_path, monkeypatch):
 
 TINY_OBJECTS = ("cylinder_can", "box_flat")
 TRAINING = ("train_init", "init_joints", "sphere", "train_disp")
-EVALUATION = ("predict", "fit_mano", "evaluate")
+EVALUATION = ("predict", "fit_mano", "evaluate", "tables")
+METHODS = ("toch", "manipnet", "grip")
+BASELINES = tuple(f"{stage}@{m}" for stage in ("baseline_features", "train_baseline", "predict_baseline", "fit_baseline")
+                  for m in METHODS)
 
 
 def _set_param(repo_dir: Path, dotted: str, value) -> None:
@@ -83,11 +92,14 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
         assert {s.addressing for s in ran} == {"data_sources", "hand_model", "objects", "raw_mocap", "static_grasps",
-                                               "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION}
+                                               "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION,
+                                               *BASELINES}
         assert (repo_copy / "models/init.pt").is_file() and (repo_copy / "models/disp.pt").is_file()
         assert (repo_copy / "dvclive/train_disp/plots/metrics/train/loss.tsv").is_file()
-        assert set(json.loads((repo_copy / "metrics/eval.json").read_text())["train"]) >= {"full", "init_only",
-                                                                                         "per_object"}
+        scored = json.loads((repo_copy / "metrics/eval.json").read_text())["train"]
+        assert set(scored) >= {"full", "init_only", "per_object", *METHODS} and set(scored["minus_full"]) >= set(METHODS)
+        assert "| ManipNet |" in (repo_copy / "reports/tables.md").read_text()
+        assert (repo_copy / "reports/plots/table1_train.png").is_file()
         drawn = repo_copy / "plots/predict/train"
         assert list(drawn.glob("*.png")) and list(drawn.glob("*.mp4"))
         model = read_hand_model(repo_copy / "data/hand/open_hand_right.pkl")
@@ -97,6 +109,18 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         start = time.perf_counter()
         again = repo.reproduce()   # data_sources always runs (fingerprints), and finds nothing changed
         assert [s.addressing for s in again] == ["data_sources"] and time.perf_counter() - start < 5.0
+        assert repo.status() == {"data_sources": ["always changed"]}
+        # make tables: a Table 3 row run as a real DVC experiment, the workspace left alone
+        before = (repo_copy / "metrics/eval.json").read_bytes()
+        assert run_ablations(repo_copy, ["iterative"]) == ["iterative"]
+        record = json.loads((repo_copy / "reports/ablations/iterative.json").read_text())
+        assert record["overrides"] == {"predict.refine_iterations": 1} and set(record["segments"]) == {"train"}
+        assert (repo_copy / "metrics/eval.json").read_bytes() == before
+        assert run_ablations(repo_copy, ["iterative"]) == []          # recorded: not run again
+        repo.reproduce("tables")
+        row = next(line for line in (repo_copy / "reports/tables.md").read_text().splitlines()
+                   if line.startswith("| iterative refinement"))
+        assert "not run" not in row and row.count("[") == 2, row
         assert repo.status() == {"data_sources": ["always changed"]}
         # editing a code file makes exactly the stages that import it stale (deps follow the code)
         for rel in ("pipeline/geometry/object_field.py", "model/fit_mano.py", "pipeline/data/splits.py"):
@@ -125,17 +149,20 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert _ran(repo) == {"sphere", "train_disp", *EVALUATION}
         # a fitting weight re-runs the fit and the scores only
         _set_param(repo_copy, "fit_mano.smooth", 0.2)
-        assert _ran(repo) == {"fit_mano", "evaluate"}
+        assert _ran(repo) == {"fit_mano", "evaluate", "tables", *(f"fit_baseline@{m}" for m in METHODS)}
+        # a baseline's training param re-runs its training and what follows, never its features
+        _set_param(repo_copy, "baselines.grip.lr", 0.002)
+        assert _ran(repo) == {"train_baseline@grip", "predict_baseline@grip", "fit_baseline@grip", "evaluate", "tables"}
         # a cube param re-runs the cube and the training on it; a frames param the frames and what follows
         _set_param(repo_copy, "sensor.cube.side", 0.2)
         assert _ran(repo) == {"cube", *TRAINING, *EVALUATION}
         _set_param(repo_copy, "frames.max_wrist_distance", 0.45)
-        assert _ran(repo) == {"frames", "cube", *TRAINING, *EVALUATION}
+        assert _ran(repo) == {"frames", "cube", *TRAINING, *EVALUATION, *BASELINES}
         # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist
         # travel on it); the cube only if the frames came out different (DVC compares hashes)
         _set_param(repo_copy, "raw_mocap.release_fraction", 0.0)
         assert ({"raw_mocap", "obman_seqs", "frames"} <= _ran(repo)
-                <= {"raw_mocap", "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION})
+                <= {"raw_mocap", "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION, *BASELINES})
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from model.baselines import METHODS, method_module
+from model.baselines.settings import method_params
 from model.inference_params import FitParams, PredictParams
 from model.init_joints import InitJointsParams
 from model.training import DispTrainParams, InitTrainParams
@@ -99,8 +101,20 @@ def _dataclass_params_calls() -> list[tuple[str, str]]:
     return calls
 
 
+@pytest.mark.parametrize("method", METHODS)
+def test_baseline_defaults_equal_params_yaml(method):
+    """A Table 1 method's Params: baseline_features.<method> holds exactly its feature fields,
+    baselines.<method> the rest, every field is in one of them, and together they are the defaults."""
+    params = load_params(ROOT / "params.yaml")
+    module = method_module(method)
+    fields = {f.name for f in dataclasses.fields(module.Params)}
+    assert set(params["baseline_features"][method]) == set(module.FEATURE_FIELDS)
+    assert set(params["baselines"][method]) == fields - set(module.FEATURE_FIELDS)
+    assert method_params(params, method) == module.Params()
+
+
 def test_every_dataclass_params_call_is_listed():
     calls = _dataclass_params_calls()
     assert len(calls) >= len(PAIRS)
-    listed = {cls.__name__ for _, cls in PAIRS}
+    listed = {cls.__name__ for _, cls in PAIRS} | {"module.Params"}   # module.Params: the baselines' (above)
     assert [c for c in calls if c[1] not in listed] == []

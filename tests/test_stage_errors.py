@@ -27,25 +27,33 @@ STAGE_SECTIONS = {
     "obman_seqs": "obman_seqs", "frames": "frames", "cube": "sensor.cube", "train_init": "train_init",
     "init_joints": "init_joints", "sphere": "sensor.sphere", "train_disp": "train_disp", "predict": "predict",
     "fit_mano": "fit_mano", "evaluate": "evaluate",
+    # the Table 1 baselines' foreach stages, run for their first item (toch)
+    "baseline_features": "baseline_features.toch", "train_baseline": "baselines.toch",
+    "predict_baseline": "baselines.toch", "fit_baseline": "fit_mano",
 }
 # stages whose section may be absent (the inference sections default, as for `gears predict`)
-OPTIONAL_SECTIONS = {"predict", "fit_mano"}
-# stages with no settings of their own (data_sources fingerprints the roots other sections name)
-SECTIONLESS = {"data_sources"}
+OPTIONAL_SECTIONS = {"predict", "fit_mano", "fit_baseline"}
+# stages with no settings of their own (data_sources fingerprints the roots other sections name;
+# tables only copies the sections behind each row into its report)
+SECTIONLESS = {"data_sources", "tables"}
 
 
-def _dvc_stage_modules() -> dict[str, str]:
-    """stage name -> module of its ``python -m stages.X`` command in dvc.yaml."""
+def _dvc_stage_modules() -> tuple[dict[str, str], dict[str, list[str]]]:
+    """stage name -> module of its ``python -m stages.X`` command in dvc.yaml, and for a
+    ``foreach`` stage (``python -m stages.X ${item}``) the arguments of its first item."""
     stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    out = {}
+    out, args = {}, {}
     for name, stage in stages.items():
-        match = re.fullmatch(r"python -m (stages\.\w+)", stage["cmd"].strip())
-        assert match, f"dvc.yaml stage {name}: cmd {stage['cmd']!r} is not python -m stages.X"
+        cmd = stage.get("do", stage)["cmd"].strip()
+        match = re.fullmatch(r"python -m (stages\.\w+)( \$\{item\})?", cmd)
+        assert match, f"dvc.yaml stage {name}: cmd {cmd!r} is not python -m stages.X [${{item}}]"
+        assert bool(match.group(2)) == ("foreach" in stage), name
         out[name] = match.group(1)
-    return out
+        args[name] = [str(stage["foreach"][0])] if "foreach" in stage else []
+    return out, args
 
 
-STAGES = _dvc_stage_modules()
+STAGES, STAGE_ARGS = _dvc_stage_modules()
 
 
 def _params() -> dict:
@@ -115,6 +123,7 @@ def test_bad_params_one_line_exit_2(stage, case, tmp_path, monkeypatch, capsys):
         (tmp_path / "params.yaml").write_text(text)
         expect = f"params.yaml: {key} must be"
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [STAGES[stage], *STAGE_ARGS[stage]])
     module = importlib.import_module(STAGES[stage])
     assert module.main() == 2
     err = capsys.readouterr().err
@@ -125,9 +134,9 @@ def test_bad_params_one_line_exit_2(stage, case, tmp_path, monkeypatch, capsys):
 
 # -- the real entry point: `python -m stages.X` as DVC runs it -------------------------------
 
-def _run_module(module: str, cwd: Path) -> subprocess.CompletedProcess:
+def _run_module(module: str, cwd: Path, args: list[str] = ()) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", module], cwd=cwd, env=env, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=300)
 
 
@@ -151,7 +160,7 @@ def subprocess_runs(tmp_path_factory, open_hand_path):
         cwd = tmp_path_factory.mktemp(f"{stage}_{case}")
         if text is not None:
             (cwd / "params.yaml").write_text(text)
-        return (stage, case), (_run_module(STAGES[stage], cwd), cwd)
+        return (stage, case), (_run_module(STAGES[stage], cwd, STAGE_ARGS[stage]), cwd)
 
     with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 1)) as pool:
         return dict(pool.map(run, jobs))
@@ -350,3 +359,15 @@ def test_gears_bad_params_one_line(tmp_path, capsys):
     rc = main(["bench", "predict", "--params", str(missing)])
     err = capsys.readouterr().err
     assert rc == 2 and err == f"gears: error: {missing}: params file not found (run from the project root)\n", err
+
+
+@pytest.mark.parametrize("stage", sorted(s for s, a in STAGE_ARGS.items() if a))
+@pytest.mark.parametrize("argv", [[], ["no_such_method"], ["toch", "grip"]])
+def test_foreach_stage_needs_one_known_item(stage, argv, tmp_path, monkeypatch, capsys):
+    (tmp_path / "params.yaml").write_text((ROOT / "params.yaml").read_text())
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", [STAGES[stage], *argv])
+    assert importlib.import_module(STAGES[stage]).main() == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith(f"stages.{stage}: error: usage: python -m {STAGES[stage]} ITEM"), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["params.yaml"]

@@ -1,0 +1,117 @@
+"""``make tables`` / ``gears ablations``: the paper's Table 3, every row retrained from scratch
+as a DVC experiment (``dvc exp run --temp``: the workspace is left alone; stages whose inputs
+the row does not change come from DVC's run cache, so e.g. the radius rows retrain only the
+sphere sensor and the displacement network), then ``dvc repro tables`` puts the table into
+reports/tables.md.
+
+Each finished row leaves ``reports/ablations/<row>.json`` (:func:`model.ablations.row_record`),
+keyed by its overrides and a digest of the pipeline behind this commit's full model (the
+``evaluate`` stage's dvc.lock entry: the md5 of every input and param up to the scores): a run
+stopped at any point resumes with the rows not yet recorded, and an experiment that finished
+but was not yet recorded is read back instead of run again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import subprocess
+from pathlib import Path
+from typing import Callable, Sequence
+
+from tqdm import tqdm
+
+from model.ablations import ROWS, Ablation, row_key, row_record
+from pipeline.atomic import atomic_write_text
+from pipeline.errors import UserError
+
+log = logging.getLogger("gears.ablations")
+RECORDS = Path("reports/ablations")
+Runner = Callable[[Sequence[str]], str]
+
+
+class AblationError(UserError):
+    """An unknown row, a repository without results to compare against, or a failed experiment."""
+
+
+def run_command(cmd: Sequence[str], cwd: Path) -> str:
+    """Run ``cmd`` in ``cwd``; its stdout, or AblationError with the tail of its output."""
+    proc = subprocess.run(list(cmd), cwd=cwd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["(no output)"]
+        raise AblationError(f"{' '.join(cmd)} failed (exit {proc.returncode}): {tail[0]}")
+    return proc.stdout
+
+
+def pipeline_digest(root: Path) -> str:
+    """sha256 of the ``evaluate`` stage's dvc.lock entry (the md5 of everything its scores
+    came from): the pipeline every row is a change of. Not of the whole dvc.lock, which the
+    report's own stages change."""
+    import yaml
+
+    path = root / "dvc.lock"
+    lock = yaml.safe_load(path.read_text()) if path.is_file() else None
+    entry = (lock or {}).get("stages", {}).get("evaluate")
+    if entry is None:
+        raise AblationError(f"{path}: no evaluate stage recorded (run `make repro` first: the rows are compared "
+                            f"with its results)")
+    return hashlib.sha256(json.dumps(entry, sort_keys=True).encode()).hexdigest()
+
+
+def param_value(value: object) -> str:
+    """A value as ``dvc exp run -S`` reads it (YAML)."""
+    return json.dumps(value) if not isinstance(value, str) else value
+
+
+def experiment_rev(name: str, git: Callable[[Sequence[str]], str]) -> str | None:
+    """The git rev of the DVC experiment called ``name``, or None."""
+    for line in git(["git", "for-each-ref", "--format=%(objectname) %(refname)", "refs/exps"]).splitlines():
+        rev, ref = line.split(" ", 1)
+        if ref.rsplit("/", 1)[-1] == name:
+            return rev
+    return None
+
+
+def select_rows(names: Sequence[str] | None) -> list[Ablation]:
+    if not names:
+        return list(ROWS)
+    known = {r.name: r for r in ROWS}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise AblationError(f"unknown Table 3 row(s) {', '.join(unknown)}; the rows are {', '.join(known)}")
+    return [known[n] for n in names]
+
+
+def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dvc: str = "dvc",
+                  runner: Callable[[Sequence[str], Path], str] = run_command, target: str = "evaluate") -> list[str]:
+    """Run (or reuse) each selected Table 3 row in the repository ``root``; returns the names
+    of the rows run now. ``runner(cmd, cwd)`` runs a command (tests replace it)."""
+    root = Path(root)
+    rows = select_rows(names)
+    base = pipeline_digest(root)
+    records = root / RECORDS
+    ran = []
+    for row in tqdm(rows, desc="Table 3 rows", unit="row"):
+        key = row_key(row, base)
+        path = records / f"{row.name}.json"
+        if path.is_file() and json.loads(path.read_text()).get("key") == key:
+            log.info("%s: recorded for this pipeline (%s), reused", row.name, path)
+            continue
+        name = f"table3-{row.name}-{key[:8]}"
+        rev = experiment_rev(name, lambda c: runner(c, root))
+        if rev is None:
+            log.info("%s: dvc exp run %s (%s)", row.name, name, ", ".join(f"{k}={v}" for k, v in row.overrides))
+            sets = [a for k, v in row.overrides for a in ("-S", f"{k}={param_value(v)}")]
+            runner([dvc, "exp", "run", "--temp", "-n", name, *sets, target], root)
+            rev = experiment_rev(name, lambda c: runner(c, root))
+            if rev is None:
+                raise AblationError(f"dvc exp run -n {name} finished but left no experiment ref")
+            ran.append(row.name)
+        else:
+            log.info("%s: experiment %s already ran, reading it back", row.name, name)
+        eval_scores = json.loads(runner(["git", "show", f"{rev}:metrics/eval.json"], root))
+        segments = json.loads(runner(["git", "show", f"{rev}:reports/segment_scores.json"], root))
+        atomic_write_text(path, json.dumps(row_record(row, key, f"{name} ({rev[:12]})", eval_scores, segments),
+                                           sort_keys=True, indent=1) + "\n")
+    return ran

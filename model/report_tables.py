@@ -1,0 +1,134 @@
+"""The paper's comparison as a report: Table 1 (every method on the held-out objects) and the
+ordering test (each Table 1 method minus GEARS, with its paired bootstrap interval), from the
+scores of the ``evaluate`` stage (metrics/eval.json), beside the paper's numbers (GRAB test).
+Pure functions of the scores' dicts; :func:`table_plot` draws them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from model.ablations import table3
+
+METRICS = (("mpjpe_mm", "MPJPE (mm) ↓", 2, -1), ("pd_mm", "PD (mm) ↓", 2, -1), ("iv_cm3", "IV (cm³) ↓", 2, -1),
+           ("ciou_pct", "C-IoU (%) ↑", 1, 1))
+# (name in eval.json, label, paper's Table 1 row on GRAB test: MPJPE, PD, IV, C-IoU)
+ROWS = (("full", "GEARS", (7.24, 4.36, 2.24, 22.7)), ("grip", "GRIP", (7.71, 4.80, 2.51, 19.9)),
+        ("toch", "TOCH", (8.18, 5.37, 2.72, 20.1)), ("manipnet", "ManipNet", (9.32, 5.66, 3.21, 18.3)),
+        ("init_only", "GEARS initializer only", (9.63, None, None, 13.2)), ("baseline", "mean pose at the wrist", None))
+LABELS = {name: label for name, label, _ in ROWS}
+
+
+def _cell(value, decimals: int) -> str:
+    return "–" if value is None else f"{value:.{decimals}f}"
+
+
+def table1(split_scores: dict) -> str:
+    """Markdown: one row per method present in a split's scores (``model.scoring.summary``),
+    our value then the paper's (GRAB test) in each metric column."""
+    head = "| method | " + " | ".join(f"{label} ours / paper" for _, label, _, _ in METRICS) + " |"
+    lines = [head, "|" + "---|" * (1 + len(METRICS))]
+    for name, label, paper in ROWS:
+        if name not in split_scores:
+            continue
+        cells = [f"{_cell(split_scores[name][k], d)} / {_cell(paper[i] if paper else None, d)}"
+                 for i, (k, _, d, _) in enumerate(METRICS)]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def ordering(split_scores: dict) -> str:
+    """Markdown: for each method but GEARS, its value minus GEARS's on every metric with the
+    95 % paired bootstrap interval, and a verdict per metric: GEARS better / worse (interval
+    excludes 0) or tied."""
+    diffs = split_scores.get("minus_full", {})
+    lines = ["| method − GEARS | " + " | ".join(label for _, label, _, _ in METRICS) + " |",
+             "|" + "---|" * (1 + len(METRICS))]
+    for name, label, _ in ROWS[1:]:
+        if name not in diffs:
+            continue
+        cells = []
+        for k, _, d, sign in METRICS:
+            x = diffs[name][k]
+            if x is None:
+                cells.append("–")
+                continue
+            lo, hi = x["ci95"]
+            better = lo > 0 if sign < 0 else hi < 0     # the method is worse than GEARS: GEARS better
+            worse = hi < 0 if sign < 0 else lo > 0
+            verdict = "GEARS better" if better else "GEARS worse" if worse else "tied"
+            cells.append(f"{x['diff']:+.{d}f} [{lo:+.{d}f}, {hi:+.{d}f}] {verdict}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def report(scores: dict, settings: dict[str, dict], final_split: str = "test", records: dict | None = None,
+           segments: dict | None = None) -> str:
+    """The whole reports/tables.md: Table 1 and the ordering test on ``final_split`` (the
+    paper's tables are on test) and on val (where every choice was made), Table 3 from the
+    ablation ``records`` against this run's full model (``segments``: reports/segment_scores.json),
+    then the params behind each row (``settings``: method -> its params)."""
+    parts = ["# The paper's comparison on the default benchmark",
+             "",
+             "Written by the `tables` stage from `metrics/eval.json` (`dvc repro`). The commit behind these numbers "
+             "is the one whose `dvc.lock` records this file's md5 (`git log -- dvc.lock`). Ours: the default synthetic "
+             "GRAB-format data, unseen objects; the paper: real GRAB test. Compare orderings, not absolute numbers. "
+             "Intervals: 95 % paired bootstrap over segments (2000 resamples).", ""]
+    for split in [final_split] + [s for s in sorted(scores) if s != final_split]:
+        if split not in scores:
+            continue
+        s = scores[split]
+        parts += [f"## Table 1 ({split}: {s['sequences']} segments, {s['frames']} frames; C-IoU over "
+                  f"{s['ciou_frames']['count']} contact frames)", "", table1(s), "",
+                  f"### Ordering test ({split}): each method minus GEARS", "", ordering(s), ""]
+    parts += ["## Table 3: ablations (`make tables`)", ""]
+    if not records:
+        parts += ["Not run yet: `make tables` retrains every row (about 2 hours on 2 cores) and records it in "
+                  "`reports/ablations/`.", ""]
+    elif segments is None:
+        parts += ["reports/segment_scores.json is missing (run the evaluate stage).", ""]
+    else:
+        for split in [final_split] + [s for s in sorted(scores) if s != final_split]:
+            if split in scores and split in segments:
+                parts += [f"### Table 3 ({split})", "", table3(records, scores, segments, split), ""]
+        parts += ["Rows: " + "; ".join(f"{r['label']}: experiment {r['experiment']}" for r in records.values()), ""]
+    parts += ["## Params behind each row", ""]
+    for name, values in settings.items():
+        shown = json.dumps(values, sort_keys=True, default=str)
+        parts.append(f"- **{LABELS.get(name, name)}**: `{shown}`")
+    return "\n".join(parts) + "\n"
+
+
+def table_plot(split_scores: dict, out: str | Path, title: str) -> None:
+    """A PNG: one panel per metric, a bar per method with the 95 % interval of its difference
+    to GEARS drawn around its value (GEARS's bar has none)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [n for n, _, _ in ROWS if n in split_scores]
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.6))
+    for ax, (k, label, _, _) in zip(axes, METRICS):
+        values = [split_scores[n][k] or 0.0 for n in names]
+        lo, hi = [], []
+        for n, v in zip(names, values):
+            x = split_scores.get("minus_full", {}).get(n, {}) if n != "full" else None
+            if x and x.get(k):
+                base = split_scores["full"][k]
+                lo.append(v - (base + x[k]["ci95"][0]))
+                hi.append(base + x[k]["ci95"][1] - v)
+            else:
+                lo.append(0.0)
+                hi.append(0.0)
+        colours = ["tab:orange" if n == "full" else "tab:grey" if n in ("init_only", "baseline") else "tab:blue"
+                   for n in names]
+        ax.bar(range(len(names)), values, yerr=[lo, hi], color=colours, capsize=3)
+        ax.set_xticks(range(len(names)), [LABELS[n].replace(" ", "\n", 2) for n in names], fontsize=7)
+        ax.set_title(label)
+    fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(out)
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(out)
