@@ -1157,6 +1157,137 @@ stages:
     metrics:
     - metrics/eval.json:
         cache: false
+  size_benchmark:
+    cmd: python -m stages.size_benchmark
+    deps:
+    - stages/size_benchmark.py
+    - model/__init__.py
+    - model/baseline.py
+    - model/baselines/__init__.py
+    - model/baselines/common.py
+    - model/baselines/grip.py
+    - model/baselines/grip_features.py
+    - model/baselines/grip_net.py
+    - model/baselines/manipnet.py
+    - model/baselines/manipnet_features.py
+    - model/baselines/manipnet_net.py
+    - model/baselines/runs.py
+    - model/baselines/settings.py
+    - model/dataset.py
+    - model/device.py
+    - model/disp_net.py
+    - model/distributed.py
+    - model/fit_mano.py
+    - model/inference_params.py
+    - model/init_net.py
+    - model/model_inputs.py
+    - model/model_io.py
+    - model/network_runners.py
+    - model/pointnet.py
+    - model/predictions.py
+    - model/predictor.py
+    - model/scoring.py
+    - model/sensor_inputs.py
+    - model/size_benchmark.py
+    - model/train.py
+    - model/trained_predictor.py
+    - model/trajectory.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/frames_build.py
+    - pipeline/data/grab.py
+    - pipeline/data/intercap/__init__.py
+    - pipeline/data/intercap/layout.py
+    - pipeline/data/intercap/res_arrays.py
+    - pipeline/data/intercap/sequence.py
+    - pipeline/data/intercap/smplx_hand.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/data/synth/__init__.py
+    - pipeline/data/synth/grasps.py
+    - pipeline/data/synth/mocap.py
+    - pipeline/data/synth/sequences.py
+    - pipeline/data/user_files.py
+    - pipeline/errors.py
+    - pipeline/evaluation/__init__.py
+    - pipeline/evaluation/collision.py
+    - pipeline/evaluation/inside.py
+    - pipeline/evaluation/metrics.py
+    - pipeline/evaluation/seal.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/hand/pose_space.py
+    - pipeline/hand/rigid.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/cube.py
+    - stages/objects.py
+    - stages/stage.py
+    - data/objects
+    - models/init.pt
+    - models/disp.pt
+    - models/baselines/grip.pt
+    - models/baselines/manipnet.pt
+    - ${hand.model_path}
+    params:
+    - parallel
+    - hand.model_path
+    - size_benchmark
+    - objects.sample_points
+    - objects.seed
+    - raw_mocap.subjects
+    - raw_mocap.left_fraction
+    - raw_mocap.release_fraction
+    - raw_mocap.grid_pitch
+    - raw_mocap.retries
+    - frames.fps
+    - frames.max_wrist_distance
+    - frames.min_frames
+    - frames.require_contact
+    - frames.sides
+    - sensor.cube
+    - sensor.sphere
+    - train_init.cube_points
+    - predict.window
+    - predict.stride
+    - predict.refine_iterations
+    - predict.seed
+    - predict.chunk_frames
+    - predict.device
+    - fit_mano
+    - baseline_features.grip
+    - baseline_features.manipnet
+    - baselines.grip
+    - baselines.manipnet
+    outs:
+    - data/size_benchmark
+    metrics:
+    - metrics/size_benchmark.json:
+        cache: false
   tables:
     cmd: python -m stages.tables
     deps:
@@ -1226,6 +1357,7 @@ stages:
     - metrics/eval.json
     - reports/segment_scores.json
     - reports/ablations
+    - metrics/size_benchmark.json
     params:
     - train_init
     - train_disp

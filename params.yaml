@@ -251,3 +251,22 @@ baselines:
     eta_min: 5.0e-5          # cosine decay over each net's epochs down to this
     seed: 0
     threads: 2               # torch intra-op threads
+
+size_benchmark:
+  # The size-generalization benchmark (a stand-in for the paper's Table 2, InterCap's larger objects):
+  # test objects scaled up + large objects, synthesized by raw_mocap's generator, canonicalized with
+  # frames / sensor.cube, GEARS and the baselines fitted (fit_mano) and scored as evaluate does.
+  # Derived from test objects: report only, never tune on it.
+  objects: null             # library objects scaled by each of scales; null: the library's test objects
+  scales: [1.5, 2.0]        # uniform factors (> 1), one group each (x1p5, x2)
+  large:                    # [base, largest extent in m (0.3-0.6)], group large; base: a library object or primitive:<name>
+  - ["primitive:torus_ring", 0.40]
+  - ["primitive:cylinder_thin", 0.45]
+  - ["primitive:capsule_bar", 0.55]
+  - ["primitive:box_long", 0.35]
+  takes: 1                  # synthesized sequences per object (16 objects: ~300 CPU-s for the whole stage)
+  seed: 0                   # the synthesizer's seed (0: raw_mocap's ten subjects' hands; takes seeded by object name)
+  iv_pitch: 0.005           # IV voxel pitch (m), as evaluate
+  methods: [grip, manipnet] # baselines scored beside GEARS (each needs models/baselines/<method>.pt)
+  workers: 2                # processes: synthesis, frames, cube, features, fit, scoring
+  threads: 1                # torch threads per process

@@ -17,6 +17,7 @@ ROWS = (("full", "GEARS", (7.24, 4.36, 2.24, 22.7)), ("grip", "GRIP", (7.71, 4.8
         ("toch", "TOCH", (8.18, 5.37, 2.72, 20.1)), ("manipnet", "ManipNet", (9.32, 5.66, 3.21, 18.3)),
         ("init_only", "GEARS initializer only", (9.63, None, None, 13.2)), ("baseline", "mean pose at the wrist", None))
 LABELS = {name: label for name, label, _ in ROWS}
+VERDICTS = "▲ GEARS better, ▼ GEARS worse (the interval excludes 0), = the interval includes 0"
 
 
 def _cell(value, decimals: int) -> str:
@@ -39,8 +40,8 @@ def table1(split_scores: dict) -> str:
 
 def ordering(split_scores: dict) -> str:
     """Markdown: for each method but GEARS, its value minus GEARS's on every metric with the
-    95 % paired bootstrap interval, and a verdict per metric: GEARS better / worse (interval
-    excludes 0) or tied."""
+    95 % paired bootstrap interval, and a verdict per metric (:data:`VERDICTS`): GEARS better
+    ▲ / worse ▼ (the interval excludes 0) or = (it includes 0)."""
     diffs = split_scores.get("minus_full", {})
     lines = ["| method − GEARS | " + " | ".join(label for _, label, _, _ in METRICS) + " |",
              "|" + "---|" * (1 + len(METRICS))]
@@ -56,14 +57,41 @@ def ordering(split_scores: dict) -> str:
             lo, hi = x["ci95"]
             better = lo > 0 if sign < 0 else hi < 0     # the method is worse than GEARS: GEARS better
             worse = hi < 0 if sign < 0 else lo > 0
-            verdict = "GEARS better" if better else "GEARS worse" if worse else "tied"
+            verdict = "▲" if better else "▼" if worse else "="
             cells.append(f"{x['diff']:+.{d}f} [{lo:+.{d}f}, {hi:+.{d}f}] {verdict}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
+PAPER_TABLE2 = {"full": (7.44, 5.21), "grip": (7.92, 5.68), "manipnet": (8.22, 6.15)}   # InterCap PD mm, IV cm³
+
+
+def table2(size_scores: dict) -> str:
+    """Markdown Table 2 stand-in: per size group of the size benchmark (``metrics/size_benchmark.json``)
+    and method, PD and IV (the paper's on InterCap beside them), MPJPE and C-IoU, and each
+    method minus GEARS with its interval on PD and IV."""
+    lines = ["| objects | method | PD (mm) ours / paper | IV (cm³) ours / paper | MPJPE (mm) | C-IoU (%) | "
+             "PD − GEARS | IV − GEARS |", "|---|---|---|---|---|---|---|---|"]
+    for group, s in size_scores.items():
+        if not isinstance(s, dict) or "full" not in s:
+            continue
+        for name in ("full", "grip", "manipnet"):
+            if name not in s:
+                continue
+            m, paper = s[name], PAPER_TABLE2[name]
+            diffs = []
+            for k in ("pd_mm", "iv_cm3"):
+                x = s.get("minus_full", {}).get(name, {}).get(k) if name != "full" else None
+                diffs.append("–" if not x else f"{x['diff']:+.2f} [{x['ci95'][0]:+.2f}, {x['ci95'][1]:+.2f}]")
+            where = f"{group} ({s['sequences']} seg, {s['frames']} fr)" if name == "full" else ""
+            lines.append(f"| {where} | {LABELS[name]} | {_cell(m['pd_mm'], 2)} / {paper[0]:.2f} | "
+                         f"{_cell(m['iv_cm3'], 3)} / {paper[1]:.2f} | {_cell(m['mpjpe_mm'], 2)} | "
+                         f"{_cell(m['ciou_pct'], 1)} | {diffs[0]} | {diffs[1]} |")
+    return "\n".join(lines)
+
+
 def report(scores: dict, settings: dict[str, dict], final_split: str = "test", records: dict | None = None,
-           segments: dict | None = None) -> str:
+           segments: dict | None = None, size_scores: dict | None = None) -> str:
     """The whole reports/tables.md: Table 1 and the ordering test on ``final_split`` (the
     paper's tables are on test) and on val (where every choice was made), Table 3 from the
     ablation ``records`` against this run's full model (``segments``: reports/segment_scores.json),
@@ -80,7 +108,13 @@ def report(scores: dict, settings: dict[str, dict], final_split: str = "test", r
         s = scores[split]
         parts += [f"## Table 1 ({split}: {s['sequences']} segments, {s['frames']} frames; C-IoU over "
                   f"{s['ciou_frames']['count']} contact frames)", "", table1(s), "",
-                  f"### Ordering test ({split}): each method minus GEARS", "", ordering(s), ""]
+                  f"### Ordering test ({split}): each method minus GEARS", "", ordering(s), "", VERDICTS, ""]
+    if size_scores:
+        parts += ["## Table 2 stand-in: larger objects (the size benchmark)", "",
+                  "The test objects scaled ×1.5 and ×2 and large objects of 30–60 cm, one synthetic take each by the "
+                  "dataset's generator (`size_benchmark` stage). The paper's Table 2 is InterCap's larger objects, "
+                  "whose numbers stand beside ours; few segments per group, so read the intervals.", "",
+                  table2(size_scores), ""]
     parts += ["## Table 3: ablations (`make tables`)", ""]
     if not records:
         parts += ["Not run yet: `make tables` retrains every row (about 2 hours on 2 cores) and records it in "

@@ -2,7 +2,7 @@
 paper's Table 2 on InterCap, which needs no licensed data) -> metrics/size_benchmark.json.
 
 The objects (:mod:`model.size_benchmark`): the library's test objects (data/objects) scaled
-x1.5 and x2 (``size_benchmark.scales``) and a few ``large`` ones of 30-60 cm
+x1p5 and x2 (``size_benchmark.scales``: 1.5, 2) and a few ``large`` ones of 30-60 cm
 (``size_benchmark.large``), as an object library; ``size_benchmark.takes`` sequences of each
 by the dataset's own synthesizer (params ``raw_mocap`` but for the seed, counts and workers);
 frames and cube caches made with the dataset's params (``frames``, ``sensor.cube``); GEARS

@@ -58,9 +58,9 @@ def test_the_ordering_test_names_the_winner_only_where_the_interval_excludes_zer
     s["manipnet"] = s["full"]
     rows = {line.split("|")[1].strip(): line for line in ordering(s).splitlines()[2:]}
     # GRIP's error is higher (MPJPE, PD, IV) and its C-IoU lower: GEARS better on all four
-    assert rows["GRIP"].count("GEARS better") == 4
-    assert rows["TOCH"].count("GEARS worse") == 4
-    assert rows["ManipNet"].count("tied") == 4
+    assert rows["GRIP"].count("▲") == 4
+    assert rows["TOCH"].count("▼") == 4
+    assert rows["ManipNet"].count("=") == 4
     t1 = table1(s)
     assert "| GEARS | 10.00 / 7.24 |" in t1 and "| GRIP | 12.00 / 7.71 |" in t1
 

@@ -166,6 +166,14 @@ def test_network_shapes_and_rebuild():
     # a permutation of the points permutes the output (point blocks are shared, pooling symmetric)
     perm = torch.randperm(20)
     torch.testing.assert_close(net(x[:, :, perm], geom[:, perm]), out[:, :, perm], atol=1e-5, rtol=1e-5)
+    wide = TochNet(17, (8, 16), 16, 8, 8, (16, 8), input_skip=True, residual=True)   # + points in the wrist frame
+    x17 = torch.randn(2, 7, 20, 17)
+    assert wide(x17, geom).shape == (2, 7, 20, 5)
+    with torch.no_grad():
+        wide.head.weight.normal_()
+    y = x17.clone()
+    y[..., 11:] += 1
+    assert not torch.allclose(wide(y, geom), wide(x17, geom))          # the decoder sees the extra channels
 
 
 def test_residual_network_starts_at_the_input_field():
@@ -180,6 +188,18 @@ def test_residual_network_starts_at_the_input_field():
     with torch.no_grad():
         net.head.bias.fill_(0.5)
     torch.testing.assert_close(net(x, geom)[..., 1:][hit], x[..., 4:8][hit] + 0.5)
+
+
+def test_points_in_the_wrist_frame():
+    """A point 1 cm along the object's x, the object 5 cm along the world's y, the wrist at
+    the world's origin turned 90 degrees about z: the point sits at (5, -1, 0) cm in the
+    wrist's frame, its normal (object x) along the wrist's -y."""
+    quarter = axis_angle_to_matrix(np.array([[0, 0, np.pi / 2]]))
+    scene = SimpleNamespace(data=SimpleNamespace(scene=Scene(np.zeros((1, 3)), quarter, np.eye(3)[None],
+                                                             np.array([[0, 0.05, 0]]))))
+    local = toch.wrist_frame_points(scene, np.array([[0.01, 0, 0]]), np.array([[1.0, 0, 0]]))
+    assert local.shape == (1, 1, 6)
+    np.testing.assert_allclose(local[0, 0], [0.5, -0.1, 0, 0, -1, 0], atol=1e-6)   # position x 10
 
 
 def test_field_loss_terms():
@@ -220,7 +240,7 @@ def _synthetic_scene(hand: HandModel, split: str, frames: int = 32, seed: int = 
 
 def test_end_to_end_tiny(hand, tmp_path, one_torch_thread):
     p = toch.Params(n_points=48, enc_widths=(8, 16), gru_hidden=16, latent=8, dec_hidden=8, dec_widths=(16, 8),
-                    epochs=8, batch_size=2, lr=3e-3, window=16, train_stride=4, fit_steps=10)
+                    epochs=16, t0=16, batch_size=2, lr=5e-3, window=16, train_stride=4, fit_steps=10)
     train = [_synthetic_scene(hand, "train", seed=0)]
     val = [_synthetic_scene(hand, "val", seed=5)]
     feats = [toch.extract(s, hand, p) for s in train]
@@ -230,7 +250,7 @@ def test_end_to_end_tiny(hand, tmp_path, one_torch_thread):
     data = SimpleNamespace(hand=hand, train=list(zip(train, feats)), val=[(val[0], toch.extract(val[0], hand, p))])
     model, history = toch.train(data, p, tmp_path / "run", tmp_path / "live")
     losses = [h["train/loss"] for h in history]
-    assert len(losses) == 8 and losses[-1] < 0.7 * losses[0]
+    assert len(losses) == 16 and losses[-1] < 0.7 * losses[0]
     again = toch.build(model.config)
     again.load_state_dict(model.state_dict())
     torch.testing.assert_close(again.mean_pose, model.mean_pose)

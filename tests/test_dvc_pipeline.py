@@ -55,6 +55,7 @@ def repo_copy(tmp_path, monkeypatch):
     params["baselines"]["grip"].update(cnet_epochs=1, rnet_epochs=1, width=32, rnet_width=32, threads=1)
     params["baselines"]["manipnet"].update(epochs=1, encoder=32, threads=1)
     params["baselines"]["toch"].update(epochs=1, threads=1)
+    params["size_benchmark"].update(objects=["cylinder_can"], scales=[1.5], large=[], workers=1)
     (dest / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     for cmd in (["git", "init", "-q"], ["git", "add", "-A"],
                 ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "copy"]):
@@ -68,6 +69,7 @@ def repo_copy(tmp_path, monkeypatch):
 TINY_OBJECTS = ("cylinder_can", "box_flat")
 TRAINING = ("train_init", "init_joints", "sphere", "train_disp")
 EVALUATION = ("predict", "fit_mano", "evaluate", "tables")
+SIZE = "size_benchmark"   # GEARS's models, the baselines' and the fit: re-run with any of them
 METHODS = ("toch", "manipnet", "grip")
 BASELINES = tuple(f"{stage}@{m}" for stage in ("baseline_features", "train_baseline", "predict_baseline", "fit_baseline")
                   for m in METHODS)
@@ -93,7 +95,7 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         ran = repo.reproduce()
         assert {s.addressing for s in ran} == {"data_sources", "hand_model", "objects", "raw_mocap", "static_grasps",
                                                "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION,
-                                               *BASELINES}
+                                               *BASELINES, SIZE}
         assert (repo_copy / "models/init.pt").is_file() and (repo_copy / "models/disp.pt").is_file()
         assert (repo_copy / "dvclive/train_disp/plots/metrics/train/loss.tsv").is_file()
         scored = json.loads((repo_copy / "metrics/eval.json").read_text())["train"]
@@ -142,27 +144,28 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         # training params re-run training only: train_disp alone, or the initializer and what
         # sits on its joints; never frames, cube (and the sphere only after the initializer)
         _set_param(repo_copy, "train_disp.lr", 0.0021)
-        assert _ran(repo) == {"train_disp", *EVALUATION}
+        assert _ran(repo) == {"train_disp", *EVALUATION, SIZE}
         _set_param(repo_copy, "train_init.lr", 0.0031)
-        assert _ran(repo) == {*TRAINING, *EVALUATION}
+        assert _ran(repo) == {*TRAINING, *EVALUATION, SIZE}
         _set_param(repo_copy, "sensor.sphere.k", 32)
-        assert _ran(repo) == {"sphere", "train_disp", *EVALUATION}
+        assert _ran(repo) == {"sphere", "train_disp", *EVALUATION, SIZE}
         # a fitting weight re-runs the fit and the scores only
         _set_param(repo_copy, "fit_mano.smooth", 0.2)
-        assert _ran(repo) == {"fit_mano", "evaluate", "tables", *(f"fit_baseline@{m}" for m in METHODS)}
+        assert _ran(repo) == {"fit_mano", "evaluate", "tables", SIZE, *(f"fit_baseline@{m}" for m in METHODS)}
         # a baseline's training param re-runs its training and what follows, never its features
         _set_param(repo_copy, "baselines.grip.lr", 0.002)
-        assert _ran(repo) == {"train_baseline@grip", "predict_baseline@grip", "fit_baseline@grip", "evaluate", "tables"}
+        assert _ran(repo) == {"train_baseline@grip", "predict_baseline@grip", "fit_baseline@grip", "evaluate", "tables",
+                              SIZE}
         # a cube param re-runs the cube and the training on it; a frames param the frames and what follows
         _set_param(repo_copy, "sensor.cube.side", 0.2)
-        assert _ran(repo) == {"cube", *TRAINING, *EVALUATION}
+        assert _ran(repo) == {"cube", *TRAINING, *EVALUATION, SIZE}
         _set_param(repo_copy, "frames.max_wrist_distance", 0.45)
-        assert _ran(repo) == {"frames", "cube", *TRAINING, *EVALUATION, *BASELINES}
+        assert _ran(repo) == {"frames", "cube", *TRAINING, *EVALUATION, *BASELINES, SIZE}
         # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist
         # travel on it); the cube only if the frames came out different (DVC compares hashes)
         _set_param(repo_copy, "raw_mocap.release_fraction", 0.0)
-        assert ({"raw_mocap", "obman_seqs", "frames"} <= _ran(repo)
-                <= {"raw_mocap", "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION, *BASELINES})
+        assert ({"raw_mocap", "obman_seqs", "frames", SIZE} <= _ran(repo)
+                <= {"raw_mocap", "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION, *BASELINES, SIZE})
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()

@@ -12,6 +12,7 @@ import pytest
 from model.baselines import METHODS, method_module
 from model.baselines.settings import method_params
 from model.inference_params import FitParams, PredictParams
+from model.size_benchmark import SizeBenchmarkParams
 from model.init_joints import InitJointsParams
 from model.training import DispTrainParams, InitTrainParams
 from pipeline.data.frames import FrameParams
@@ -113,8 +114,16 @@ def test_baseline_defaults_equal_params_yaml(method):
     assert method_params(params, method) == module.Params()
 
 
+def test_size_benchmark_defaults_equal_params_yaml():
+    """(Its ``large`` is a list of pairs, normalised by the dataclass itself, so it is built
+    through dataclass_params rather than compared field by field.)"""
+    cfg = _section("size_benchmark")
+    assert set(cfg) == {f.name for f in dataclasses.fields(SizeBenchmarkParams)}
+    assert dataclass_params(SizeBenchmarkParams, cfg, "size_benchmark") == SizeBenchmarkParams()
+
+
 def test_every_dataclass_params_call_is_listed():
     calls = _dataclass_params_calls()
     assert len(calls) >= len(PAIRS)
-    listed = {cls.__name__ for _, cls in PAIRS} | {"module.Params"}   # module.Params: the baselines' (above)
+    listed = {cls.__name__ for _, cls in PAIRS} | {"module.Params", "SizeBenchmarkParams"}   # both tested above
     assert [c for c in calls if c[1] not in listed] == []

@@ -54,7 +54,7 @@ def test_scaled_extents_are_scale_times_the_originals_and_large_ones_30_to_60_cm
     p = SizeBenchmarkParams(scales=(1.5, 2.0), large=(("primitive:torus_ring", 0.40), ("hammer", 0.55)))
     plan = plan_objects(lib, p)
     # objects: null takes the library's test objects (mug, camera), not the train one (hammer)
-    assert [(o.name, o.group) for o in plan[:4]] == [("mugx1p5", "x1.5"), ("camerax1p5", "x1.5"),
+    assert [(o.name, o.group) for o in plan[:4]] == [("mugx1p5", "x1p5"), ("camerax1p5", "x1p5"),
                                                     ("mugx2", "x2"), ("camerax2", "x2")]
     index = write_benchmark_library(lib, plan, tmp_path / "bench", 2048, 0)
     assert list(index["name"]) == [o.name for o in plan] and set(index["split"]) == {"train"}
@@ -176,8 +176,8 @@ def test_the_stage_scores_gears_per_group_as_the_evaluate_stage_does(ran, open_h
     root, _ = ran
     work = root / "data" / "size_benchmark"
     out = json.loads((root / "metrics" / "size_benchmark.json").read_text())
-    assert [k for k in out if k.startswith("x") or k == "large"] == ["x1.5"]
-    group = out["x1.5"]
+    assert [k for k in out if k.startswith("x") or k == "large"] == ["x1p5"]
+    group = out["x1p5"]
     assert group["objects"] == {"mugx1p5": "mug"} and group["sequences"] >= 1
     assert set(group["full"]) == {"mpjpe_mm", "mpjpe20_mm", "pd_mm", "iv_cm3", "ciou_pct", "ciou_frames"}
     assert out["takes"] == {"planned": 1, "written": 1, "frames_120fps": out["takes"]["frames_120fps"]}

@@ -8,7 +8,12 @@ pose, zero shape, global orientation = the wrist rotation, joint 0 at the wrist 
 on the train split also ``target`` (T,P,5), the field of the ground-truth hand (the
 subject's template posed by the frames' MANO parameters). P object points: a farthest point
 sample of the object's surface sample, in the object frame (:mod:`model.baselines.toch_field`).
-Network: :mod:`model.baselines.toch_net`; hand fit: :mod:`model.baselines.toch_fit`.
+The rays are cast on a decimated hand (``ray_faces`` triangles whose vertices are template
+vertices, posed by the same skinning), so corr still refers to the full template.
+Network: :mod:`model.baselines.toch_net` (ours besides TOCH: it also sees each object point in
+the wrist's frame, computed from the wrist trajectory and the object pose at training and
+prediction time, and its corr / dist heads are offsets from the input field's); hand fit:
+:mod:`model.baselines.toch_fit`, on the points of confident mask and |dist| <= fit_max_dist.
 """
 
 from __future__ import annotations
@@ -23,8 +28,8 @@ import torch
 from torch.utils.data import Dataset
 
 from model.baselines.toch_field import (closest_template_faces, correspondence_field, decimated_faces,
-                                        farthest_point_sampling, template_frame)
-from model.baselines.toch_fit import fit_pose, hand_joints, hand_vertices
+                                        farthest_point_sampling)
+from model.baselines.toch_fit import fit_pose, hand_joints
 from model.baselines.toch_net import TochNet, field_loss
 from model.baselines.toch_net import build as build_net
 from model.train import TrainConfig, seed_everything
@@ -44,31 +49,31 @@ class Params:
     window: int = 30                    # frames per network window
     train_stride: int = 30              # frames between training windows
     predict_stride: int = 15            # frames between inference windows (overlaps averaged)
-    enc_widths: tuple[int, ...] = (16, 32, 64)   # encoder point blocks (after the 11 inputs)
+    enc_widths: tuple[int, ...] = (16, 32)       # encoder point blocks (after the 11 or 17 inputs)
     gru_hidden: int = 64                # encoder bidirectional GRU
     latent: int = 32                    # latent per frame
-    dec_hidden: int = 64                # decoder bidirectional GRU
-    dec_widths: tuple[int, ...] = (32, 16)       # decoder point blocks (before the 5 outputs)
+    dec_hidden: int = 32                # decoder bidirectional GRU
+    dec_widths: tuple[int, ...] = (32,)          # decoder point blocks (before the 5 outputs)
     input_skip: bool = True             # the decoder also sees each point's input field (ours)
+    wrist_input: bool = True            # the network also sees each point in the wrist's frame (ours)
     residual: bool = True               # corr / dist heads: offsets from the input's where it has a hit (ours)
     pos_weight: float = 6.0
     w_corr: float = 20.0
     w_dist: float = 5.0
     time_reverse: float = 0.5           # probability of a time-reversed training window
-    epochs: int = 2
+    epochs: int = 3
     batch_size: int = 16
     lr: float = 8e-4
-    t0: int = 50
+    t0: int = 3                         # cosine period (epochs): one decay over the run
     eta_min: float = 1e-4
     seed: int = 0
     threads: int = 1
-    mask_threshold: float = 0.8         # predicted mask probability (pos_weight 6 inflates it)
+    mask_threshold: float = 0.9         # predicted mask probability (pos_weight 6 inflates it)
     fit_steps: int = 40
     fit_lr: float = 0.1
-    fit_w_smooth: float = 1e-3
+    fit_w_smooth: float = 0.1
     fit_w_prior: float = 1e-5
-    fit_rounds: int = 0                 # 0: corr -> template point (TOCH); n: n rounds of nearest-vertex assignment
-    fit_corr_weight: float = 1.0        # the assignment's weight of |template vertex - corr|^2
+    fit_max_dist: float = 0.01          # m: only points of |predicted dist| <= this are fitted
     fit_pca: int = 0                    # 0: fit the 45-D axis-angle pose; n: n PCA coefficients
     fit_betas: bool = False             # fit one shape per segment (start and prior: the train mean)
     fit_w_betas: float = 1e-3
@@ -154,22 +159,41 @@ def extract(scene, hand: HandModel, p: Params) -> dict[str, np.ndarray]:
 
 # ----------------------------------------------------------------------------- network input
 
-def network_input(field: np.ndarray, geom: np.ndarray) -> np.ndarray:
-    """field (T,P,5) [mask, dist m, corr 3], geom (P,6) -> (T,P,11) float32: xyz, mask, corr,
-    10 dist, normal."""
+def wrist_frame_points(scene, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(T,P,6) float32: the object points (P,3) (object frame, m) x 10 and their normals (P,3)
+    in the wrist's frame of each frame (from the wrist trajectory and the object pose: what
+    inference is given)."""
+    s = scene.data.scene
+    rot = np.einsum("tji,tjk->tik", s.wrist_rot, s.object_rot)                   # R_w^T R_o
+    pos = np.einsum("tij,pj->tpi", rot, points) + np.einsum("tji,tj->ti", s.wrist_rot,
+                                                             s.object_transl - s.wrist_pos)[:, None]
+    return np.concatenate([10 * pos, np.einsum("tij,pj->tpi", rot, normals)], -1).astype(np.float32)
+
+
+def network_input(field: np.ndarray, geom: np.ndarray, local: np.ndarray | None = None) -> np.ndarray:
+    """field (T,P,5) [mask, dist m, corr 3], geom (P,6), local (T,P,6) or None
+    (:func:`wrist_frame_points`) -> (T,P,11 or 17) float32: xyz, mask, corr, 10 dist, normal,
+    then local."""
     t = len(field)
     g = np.broadcast_to(geom, (t, *geom.shape))
-    return np.concatenate([g[..., :3], field[..., :1], field[..., 2:5], 10 * field[..., 1:2], g[..., 3:]],
-                          -1).astype(np.float32)
+    parts = [g[..., :3], field[..., :1], field[..., 2:5], 10 * field[..., 1:2], g[..., 3:]]
+    return np.concatenate(parts + ([] if local is None else [local]), -1).astype(np.float32)
+
+
+def segment_inputs(scene, p: Params) -> tuple[np.ndarray, np.ndarray | None]:
+    """The network's per-segment inputs besides the field: geom (P,6) and, with
+    p.wrist_input, the points in the wrist's frame (T,P,6)."""
+    pts, nrm, geom = object_points(scene, p.n_points)
+    return geom, wrist_frame_points(scene, pts, nrm) if p.wrist_input else None
 
 
 class WindowDataset(Dataset):
-    """Training windows: items {"x": (W,P,11), "geom": (P,6), "y": (W,P,5)} of the segments'
-    (input field, target field, geometry), windows of W frames every ``stride``."""
+    """Training windows: items {"x": (W,P,11 or 17), "geom": (P,6), "y": (W,P,5)} of the segments'
+    (input field, target field, geometry[, points in the wrist's frame]), windows of W frames every ``stride``."""
 
-    def __init__(self, segments: list[tuple[np.ndarray, np.ndarray, np.ndarray]], window: int, stride: int) -> None:
-        self.segments = [(torch.from_numpy(network_input(f, g)), torch.from_numpy(np.ascontiguousarray(y)),
-                          torch.from_numpy(g)) for f, y, g in segments]
+    def __init__(self, segments: list[tuple], window: int, stride: int) -> None:
+        self.segments = [(torch.from_numpy(network_input(f, g, *rest)), torch.from_numpy(np.ascontiguousarray(y)),
+                          torch.from_numpy(g)) for f, y, g, *rest in segments]
         self.index = []
         for k, (x, _, _) in enumerate(self.segments):
             t = len(x)
@@ -209,11 +233,11 @@ def train(data, p: Params, run_dir, live_dir):
     computed here from the ground truth). Returns (model, history)."""
     torch.set_num_threads(p.threads)
     began = time.perf_counter()
-    train_segs = [(f["input"], f["target"], object_points(s, p.n_points)[2]) for s, f in data.train]
-    val_segs = [(f["input"], target_field(s, data.hand, p), object_points(s, p.n_points)[2]) for s, f in data.val]
+    train_segs = [(f["input"], f["target"], *segment_inputs(s, p)) for s, f in data.train]
+    val_segs = [(f["input"], target_field(s, data.hand, p), *segment_inputs(s, p)) for s, f in data.val]
     seed_everything(p.seed)
-    model = TochNet(11, p.enc_widths, p.gru_hidden, p.latent, p.dec_hidden, p.dec_widths, p.input_skip,
-                    p.residual)
+    model = TochNet(17 if p.wrist_input else 11, p.enc_widths, p.gru_hidden, p.latent, p.dec_hidden, p.dec_widths,
+                    p.input_skip, p.residual)
     poses = np.concatenate([s.data.hand_pose for s, _ in data.train])
     model.mean_pose.copy_(torch.as_tensor(poses.mean(0), dtype=torch.float32))
     templates = np.stack([np.asarray(s.seq["hand_template"], np.float64).reshape(-1, 3) for s, _ in data.train])
@@ -229,12 +253,13 @@ def train(data, p: Params, run_dir, live_dir):
 
 # ----------------------------------------------------------------------------- inference
 
-def predict_field(model: TochNet, field: np.ndarray, geom: np.ndarray, window: int, stride: int) -> np.ndarray:
+def predict_field(model: TochNet, field: np.ndarray, geom: np.ndarray, window: int, stride: int,
+                  local: np.ndarray | None = None) -> np.ndarray:
     """The denoised field (T,P,5) [mask probability, dist m, corr 3] of an input field (T,P,5):
     windows of ``window`` frames every ``stride`` (the last one ends at T), overlaps averaged
     (mask logits averaged before the sigmoid)."""
     t = len(field)
-    x = torch.from_numpy(network_input(field, geom))
+    x = torch.from_numpy(network_input(field, geom, local))
     g = torch.from_numpy(geom)[None]
     starts = [0] if t <= window else sorted(set(range(0, t - window + 1, stride)) | {t - window})
     acc = torch.zeros(t, field.shape[1], 5)
@@ -257,38 +282,18 @@ def fit_field(scene, field: np.ndarray, hand: HandModel, p: Params, init_pose: n
               betas: np.ndarray | None = None) -> np.ndarray:
     """World joints (T,21,3) of the hand fitted to a field (T,P,5) [mask probability or 0/1,
     dist m, corr 3] with the wrist kept at the given trajectory; init_pose (45,) the start and
-    prior, betas (S,) the shape (or the start of its fit).
-
-    p.fit_rounds = 0: each correspondence's hand point is its corr projected on the template
-    (TOCH). p.fit_rounds = n > 0 (ours, robust to a blurred corr): n rounds of p.fit_steps,
-    each first giving every contact target the hand vertex (of the ray mesh) minimizing
-    |posed vertex - target|^2 + p.fit_corr_weight |template vertex - corr|^2 (m^2) under the
-    current pose."""
+    prior, betas (S,) the shape (or the start of its fit). Fitted: the points of mask >
+    p.mask_threshold and |dist| <= p.fit_max_dist."""
     s = scene.data.scene
     pts, nrm, _ = object_points(scene, p.n_points)
-    frame, point = np.nonzero(field[..., 0] > p.mask_threshold)
+    frame, point = np.nonzero((field[..., 0] > p.mask_threshold) & (np.abs(field[..., 1]) <= p.fit_max_dist))
     template, faces = hand.v_template.double().numpy(), hand.faces.numpy()
+    vids, bary = closest_template_faces(template, faces, field[frame, point, 2:])
     target_obj = pts[point] + field[frame, point, 1:2] * nrm[point]
     target = np.einsum("mij,mj->mi", s.object_rot[frame], target_obj) + s.object_transl[frame]
     basis = hand.hands_components[:p.fit_pca].double().numpy() if p.fit_pca else None
-    fit = lambda start, vids, bary, b: fit_pose(hand, s.wrist_rot, s.wrist_pos, frame, vids, bary, target, start,
-                                                p.fit_steps, p.fit_lr, p.fit_w_smooth, p.fit_w_prior, basis, b,
-                                                p.fit_betas, p.fit_w_betas)
-    if p.fit_rounds <= 0 or len(frame) == 0:
-        vids, bary = closest_template_faces(template, faces, field[frame, point, 2:])
-        pose, betas = fit(init_pose, vids, bary, betas)
-        return hand_joints(hand, s.wrist_rot, s.wrist_pos, pose, betas)
-    centre, scale = template_frame(template)
-    cand = np.unique(ray_faces(hand, p))                                          # (C,) vertex ids
-    corr = field[frame, point, 2:] * scale + centre                               # (M,3) template space
-    prefer = ((corr[:, None] - template[cand][None]) ** 2).sum(-1) * p.fit_corr_weight   # (M,C) m^2
-    pose = np.broadcast_to(np.asarray(init_pose, np.float64), (len(s.wrist_rot), 45))
-    one = np.tile([1.0, 0.0, 0.0], (len(frame), 1))
-    for _ in range(p.fit_rounds):
-        verts = hand_vertices(hand, s.wrist_rot, s.wrist_pos, pose, betas)[:, cand]   # (T,C,3)
-        score = ((verts[frame] - target[:, None]) ** 2).sum(-1) + prefer
-        vids = np.repeat(cand[np.argmin(score, 1)][:, None], 3, 1)
-        pose, betas = fit(pose, vids, one, betas)
+    pose, betas = fit_pose(hand, s.wrist_rot, s.wrist_pos, frame, vids, bary, target, init_pose, p.fit_steps,
+                           p.fit_lr, p.fit_w_smooth, p.fit_w_prior, basis, betas, p.fit_betas, p.fit_w_betas)
     return hand_joints(hand, s.wrist_rot, s.wrist_pos, pose, betas)
 
 
@@ -302,6 +307,6 @@ def template_betas(hand: HandModel, templates: np.ndarray) -> np.ndarray:
 def predict(model: TochNet, scene, features: dict[str, np.ndarray], hand: HandModel, p: Params) -> np.ndarray:
     """World joints (T,21,3) of the segment, metres: the denoised field of the flat-hand input,
     the hand fitted to it."""
-    _, _, geom = object_points(scene, p.n_points)
-    field = predict_field(model, features["input"], geom, p.window, p.predict_stride)
+    geom, local = segment_inputs(scene, p)
+    field = predict_field(model, features["input"], geom, p.window, p.predict_stride, local)
     return fit_field(scene, field, hand, p, model.mean_pose.double().numpy(), model.mean_betas.double().numpy())

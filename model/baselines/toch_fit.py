@@ -164,18 +164,3 @@ def hand_joints(hand: HandModel, wrist_rot: np.ndarray, wrist_pos: np.ndarray, p
         out = hand(go, torch.as_tensor(pose, dtype=dtype), None if b is None else b.expand(n, len(b)), transl)
     return out.joints.numpy().astype(np.float64)
 
-
-def hand_vertices(hand: HandModel, wrist_rot: np.ndarray, wrist_pos: np.ndarray, pose: np.ndarray,
-                  betas: np.ndarray | None = None) -> np.ndarray:
-    """World vertices (T,V,3) of the hand posed as in :func:`hand_joints`."""
-    from pipeline.geometry.rotations import matrix_to_axis_angle
-    dtype = hand.v_template.dtype
-    n = len(pose)
-    with torch.no_grad():
-        b = None if betas is None else torch.as_tensor(np.asarray(betas), dtype=dtype)
-        go = torch.as_tensor(matrix_to_axis_angle(np.asarray(wrist_rot, np.float64)), dtype=dtype)
-        rest0 = hand.j_regressor[0] @ shaped_template(hand, b)
-        transl = torch.as_tensor(np.asarray(wrist_pos), dtype=dtype) - rest0
-        out = hand(go, torch.as_tensor(np.ascontiguousarray(pose), dtype=dtype), None if b is None else b.expand(n, len(b)),
-                   transl)
-    return out.vertices.numpy().astype(np.float64)

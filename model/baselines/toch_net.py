@@ -37,8 +37,9 @@ class PointBlock(nn.Module):
 
 
 class TochNet(nn.Module):
-    """x (B,T,P,11) input field with point geometry, geom (B,P,6) xyz / radius + normal ->
-    (B,T,P,5): mask logit, corr (3), dist x10."""
+    """x (B,T,P,in_channels) input field with point geometry (11 channels, then e.g. the
+    point and normal in the wrist's frame), geom (B,P,6) xyz / radius + normal -> (B,T,P,5):
+    mask logit, corr (3), dist x10."""
 
     def __init__(self, in_channels: int = 11, enc_widths: tuple[int, ...] = (32, 64, 128), gru_hidden: int = 128,
                  latent: int = 32, dec_hidden: int = 64, dec_widths: tuple[int, ...] = (64, 32),
@@ -53,7 +54,8 @@ class TochNet(nn.Module):
         self.enc_gru = nn.GRU(enc_widths[-1], gru_hidden, batch_first=True, bidirectional=True)
         self.to_latent = nn.Linear(2 * gru_hidden, latent)
         self.dec_gru = nn.GRU(latent, dec_hidden, batch_first=True, bidirectional=True)
-        widths = [2 * dec_hidden + 6 + (5 if input_skip else 0), *dec_widths]
+        self.extra = in_channels - 11   # channels after the 11 (e.g. the point in the wrist's frame): decoder input too
+        widths = [2 * dec_hidden + 6 + (5 if input_skip else 0) + self.extra, *dec_widths]
         self.dec_points = nn.Sequential(*[PointBlock(a, b) for a, b in zip(widths[:-1], widths[1:])])
         self.head = nn.Linear(dec_widths[-1], 5)
         if residual:
@@ -67,18 +69,21 @@ class TochNet(nn.Module):
         frame = self.enc_points(x).amax(-2)
         return self.to_latent(self.enc_gru(frame)[0])
 
-    def decode(self, z: torch.Tensor, geom: torch.Tensor, field: torch.Tensor | None = None) -> torch.Tensor:
+    def decode(self, z: torch.Tensor, geom: torch.Tensor, field: torch.Tensor | None = None,
+               extra: torch.Tensor | None = None) -> torch.Tensor:
         """latent (B,T,L), geom (B,P,6), with input_skip the input field (B,T,P,5) (mask, corr 3,
-        dist x10) -> (B,T,P,5)."""
+        dist x10), extra (B,T,P,in_channels-11) the input's channels after the 11 -> (B,T,P,5)."""
         h = self.dec_gru(z)[0]                                              # (B,T,2H)
         b, t, p = z.shape[0], z.shape[1], geom.shape[1]
         parts = [h[:, :, None].expand(b, t, p, h.shape[-1]), geom[:, None].expand(b, t, p, 6)]
         if self.input_skip:
             parts.append(field)
+        if self.extra:
+            parts.append(extra)
         return self.head(self.dec_points(torch.cat(parts, -1)))
 
     def forward(self, x: torch.Tensor, geom: torch.Tensor) -> torch.Tensor:
-        out = self.decode(self.encode(x), geom, x[..., 3:8] if self.input_skip else None)
+        out = self.decode(self.encode(x), geom, x[..., 3:8] if self.input_skip else None, x[..., 11:])
         if self.residual:   # x[..., 3] input mask, 4:7 input corr, 7 input dist x10
             out = torch.cat([out[..., :1], out[..., 1:] + x[..., 4:8] * x[..., 3:4]], -1)
         return out
