@@ -807,6 +807,7 @@ stages:
       - pipeline/params.py
       - pipeline/safe_pickle.py
       - stages/__init__.py
+      - stages/foreach.py
       - stages/stage.py
       - data/frames
       - data/cube/objects.parquet
@@ -893,6 +894,7 @@ stages:
       - pipeline/params.py
       - pipeline/safe_pickle.py
       - stages/__init__.py
+      - stages/foreach.py
       - stages/stage.py
       - data/frames
       - data/cube/objects.parquet
@@ -984,6 +986,7 @@ stages:
       - pipeline/params.py
       - pipeline/safe_pickle.py
       - stages/__init__.py
+      - stages/foreach.py
       - stages/stage.py
       - data/frames
       - data/cube/objects.parquet
@@ -1059,6 +1062,7 @@ stages:
       - pipeline/params.py
       - pipeline/safe_pickle.py
       - stages/__init__.py
+      - stages/foreach.py
       - stages/stage.py
       - data/baseline_predictions/${item}
       - data/frames

@@ -187,6 +187,11 @@ evaluate:
 # on: stage baseline_features) and baselines.<method> (network, training, inference).
 baseline_features:
   workers: 2               # processes of the extraction (one object's segments each)
+  toch:
+    n_points: 256
+    max_dist: 0.1
+    ray_faces: 1000
+    target_shape: subject
   manipnet:
     fps: 30.0                 # the frames cache's rate
     traj_samples: 21          # trajectory samples over t-traj_span .. t+traj_span
@@ -210,6 +215,38 @@ baseline_features:
     horizon: 10              # frames t..t+9 of the mean vertex distance and its velocity
 
 baselines:
+  toch:
+    window: 30
+    train_stride: 30
+    predict_stride: 15
+    enc_widths: [16, 32]
+    gru_hidden: 64
+    latent: 32
+    dec_hidden: 32
+    dec_widths: [32]
+    input_skip: true
+    wrist_input: true
+    residual: true
+    pos_weight: 6.0
+    w_corr: 20.0
+    w_dist: 5.0
+    time_reverse: 0.5
+    epochs: 3
+    batch_size: 16
+    lr: 0.0008
+    t0: 3
+    eta_min: 0.0001
+    seed: 0
+    threads: 1
+    mask_threshold: 0.9
+    fit_steps: 40
+    fit_lr: 0.1
+    fit_w_smooth: 0.1
+    fit_w_prior: 1e-05
+    fit_max_dist: 0.01
+    fit_pca: 0
+    fit_betas: false
+    fit_w_betas: 0.001
   manipnet:
     contact_far: 0.03         # output contact value: clamp(d, 0, contact_far) / contact_far
     encoder: 256              # each encoder's width (concatenated: 3x = 768)

@@ -23,7 +23,7 @@ from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
-from stages.stage import run_stage
+from stages.foreach import run_stage
 
 FRAMES_DIR = Path("data/frames")
 

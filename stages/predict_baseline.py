@@ -24,7 +24,7 @@ from model.inference_params import inference_params
 from pipeline.atomic import atomic_dir
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
-from stages.stage import run_stage
+from stages.foreach import run_stage
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
 from pipeline.atomic import atomic_write_text
-from pipeline.errors import UserError, run_command
+from pipeline.errors import run_command
 from pipeline.params import load_params
 
 TIMINGS_DIR = Path("timings")
@@ -34,28 +33,11 @@ TIMINGS_DIR = Path("timings")
 Body = Callable[[dict[str, Any], dict[str, float]], "dict[str, Any] | None"]
 
 
-class StageArgumentError(UserError):
-    """A ``foreach`` stage called without one of its items."""
-
-
-def run_stage(name: str, body: Body, metrics: str | Path | None = None, items: tuple[str, ...] | None = None) -> int:
+def run_stage(name: str, body: Body, metrics: str | Path | None = None) -> int:
     """Run DVC stage ``name`` (see the module docstring); returns the exit status (0, or 2
     for bad input). ``metrics``: the file the body's summary goes to (None: the stage has
-    no metrics and its body returns None). ``items``: the stage is a DVC ``foreach`` over them
-    (``python -m stages.NAME ITEM``): the one command-line argument must be one of them, the
-    body is called as ``body(params, timings, item)``, ``{item}`` in ``metrics`` is replaced
-    by it and the timings go to ``timings/NAME@ITEM.json``."""
-    def start() -> int:
-        if items is None:
-            return _run(name, body, None if metrics is None else Path(metrics))
-        args = sys.argv[1:]
-        if len(args) != 1 or args[0] not in items:
-            raise StageArgumentError(f"usage: python -m stages.{name} ITEM (one of {', '.join(items)}), "
-                                     f"got {' '.join(args) or 'nothing'}")
-        item = args[0]
-        return _run(f"{name}@{item}", lambda params, timings: body(params, timings, item),
-                    None if metrics is None else Path(str(metrics).replace("{item}", item)))
-    return run_command(start, f"stages.{name}")
+    no metrics and its body returns None)."""
+    return run_command(lambda: _run(name, body, None if metrics is None else Path(metrics)), f"stages.{name}")
 
 
 def _run(name: str, body: Body, metrics: Path | None) -> int:

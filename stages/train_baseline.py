@@ -20,7 +20,7 @@ from model.baselines.settings import method_params
 from pipeline.hand.layer import load_hand_model
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
-from stages.stage import run_stage
+from stages.foreach import run_stage
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")

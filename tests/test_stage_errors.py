@@ -54,6 +54,8 @@ def _dvc_stage_modules() -> tuple[dict[str, str], dict[str, list[str]]]:
 
 
 STAGES, STAGE_ARGS = _dvc_stage_modules()
+# the name a stage's error lines start with: a foreach stage's names its item (stages.X@ITEM)
+LABELS = {name: "@".join([name, *args]) for name, args in STAGE_ARGS.items()}
 
 
 def _params() -> dict:
@@ -128,7 +130,7 @@ def test_bad_params_one_line_exit_2(stage, case, tmp_path, monkeypatch, capsys):
     assert module.main() == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and err.endswith("\n"), err
-    assert err.startswith(f"stages.{stage}: error: {expect}"), err
+    assert err.startswith(f"stages.{LABELS[stage]}: error: {expect}"), err
     assert list(tmp_path.iterdir()) == ([] if case == "missing" else [tmp_path / "params.yaml"])
 
 
@@ -170,7 +172,7 @@ def _one_error_line(proc: subprocess.CompletedProcess, stage: str) -> str:
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith(f"stages.{stage}: error: "), proc.stderr
+    assert lines[0].startswith(f"stages.{LABELS[stage]}: error: "), proc.stderr
     return lines[0]
 
 
@@ -194,7 +196,7 @@ def test_training_stage_without_its_data(stage, missing, subprocess_runs):
     model) its frames cache, train_disp the default hand model."""
     proc, cwd = subprocess_runs[stage, "no_data"]
     line = _one_error_line(proc, stage)
-    path = line.removeprefix(f"stages.{stage}: error: ").split(":")[0]
+    path = line.removeprefix(f"stages.{LABELS[stage]}: error: ").split(":")[0]
     assert path.startswith(missing) and not (cwd / path).exists(), line
     assert "No such file or directory" in line or "not found" in line, line
     assert not (cwd / "metrics").exists() and not (cwd / "timings").exists()
