@@ -188,10 +188,10 @@ evaluate:
 baseline_features:
   workers: 2               # processes of the extraction (one object's segments each)
   toch:
-    n_points: 256
-    max_dist: 0.1
-    ray_faces: 1000
-    target_shape: subject
+    n_points: 256          # object points per segment (farthest point sample of the object sample)
+    max_dist: 0.1          # m: longest valid ray
+    ray_faces: 1000        # triangles of the decimated hand the rays are cast on (0: all)
+    target_shape: subject  # target field's hand: "subject" template or "zero" shape
   manipnet:
     fps: 30.0                 # the frames cache's rate
     traj_samples: 21          # trajectory samples over t-traj_span .. t+traj_span
@@ -216,36 +216,36 @@ baseline_features:
 
 baselines:
   toch:
-    window: 30
-    train_stride: 30
-    predict_stride: 15
-    enc_widths: [16, 32]
-    gru_hidden: 64
-    latent: 32
-    dec_hidden: 32
-    dec_widths: [32]
-    input_skip: true
-    wrist_input: true
-    residual: true
-    pos_weight: 6.0
-    w_corr: 20.0
-    w_dist: 5.0
-    time_reverse: 0.5
+    window: 30             # frames per network window
+    train_stride: 30       # frames between training windows
+    predict_stride: 15     # frames between inference windows (overlaps averaged)
+    enc_widths: [16, 32]   # encoder point blocks (after the 11 or 17 inputs)
+    gru_hidden: 64         # encoder bidirectional GRU
+    latent: 32             # latent per frame
+    dec_hidden: 32         # decoder bidirectional GRU
+    dec_widths: [32]       # decoder point blocks (before the 5 outputs)
+    input_skip: true       # the decoder also sees each point's input field (ours)
+    wrist_input: true      # the network also sees each point in the wrist's frame (ours)
+    residual: true         # corr / dist heads: offsets from the input's where it has a hit (ours)
+    pos_weight: 6.0        # BCE positive weight of the mask
+    w_corr: 20.0           # weight of the corr loss
+    w_dist: 5.0            # weight of the contact-weighted dist loss
+    time_reverse: 0.5      # probability of a time-reversed training window
     epochs: 3
     batch_size: 16
     lr: 0.0008
-    t0: 3
+    t0: 3                  # cosine period (epochs): one decay over the run
     eta_min: 0.0001
     seed: 0
     threads: 1
-    mask_threshold: 0.9
-    fit_steps: 40
+    mask_threshold: 0.9    # predicted mask probability (pos_weight 6 inflates it); chosen on val
+    fit_steps: 40          # Adam steps of the hand fit to the corrected field (wrist kept at the trajectory)
     fit_lr: 0.1
-    fit_w_smooth: 0.1
-    fit_w_prior: 1e-05
-    fit_max_dist: 0.01
-    fit_pca: 0
-    fit_betas: false
+    fit_w_smooth: 0.1      # pose smoothness weight
+    fit_w_prior: 1.0e-05   # pull toward the train mean pose
+    fit_max_dist: 0.01     # m: only points of |predicted dist| <= this are fitted
+    fit_pca: 0             # 0: fit the 45-D axis-angle pose; n: n PCA coefficients
+    fit_betas: false       # fit one shape per segment (start and prior: the train mean)
     fit_w_betas: 0.001
   manipnet:
     contact_far: 0.03         # output contact value: clamp(d, 0, contact_far) / contact_far

@@ -27,8 +27,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from model.baselines.toch_field import (closest_template_faces, correspondence_field, decimated_faces,
-                                        farthest_point_sampling)
+from model.baselines.toch_field import (
+    closest_template_faces,
+    correspondence_field,
+    decimated_faces,
+    farthest_point_sampling,
+)
 from model.baselines.toch_fit import fit_pose, hand_joints
 from model.baselines.toch_net import TochNet, field_loss
 from model.baselines.toch_net import build as build_net

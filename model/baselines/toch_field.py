@@ -122,7 +122,7 @@ def correspondence_field(object_mesh: trimesh.Trimesh | None, points: np.ndarray
     template = np.asarray(template, np.float64)
     centre, scale = template_frame(template)   # of the whole template
     template = template[used]
-    n_frames, n_points, n_faces = len(hands), len(points), len(faces)
+    n_frames, n_points = len(hands), len(points)
     out = np.zeros((n_frames, n_points, FIELD_CHANNELS), np.float32)
     if n_frames == 0:
         return out

@@ -146,7 +146,8 @@ def fit_pose(hand: HandModel, wrist_rot: np.ndarray, wrist_pos: np.ndarray, fram
         loss.backward()
         opt.step()
     with torch.no_grad():
-        return to_pose(var).numpy().astype(np.float64), None if beta is None else beta.detach().numpy().astype(np.float64)
+        pose = to_pose(var).numpy().astype(np.float64)
+        return pose, None if beta is None else beta.detach().numpy().astype(np.float64)
 
 
 def hand_joints(hand: HandModel, wrist_rot: np.ndarray, wrist_pos: np.ndarray, pose: np.ndarray,
