@@ -178,6 +178,7 @@ evaluate:
   render_sequences: 3       # segments (distinct objects) of each split drawn under plots/predict/{split}/
   render_frames: 2           # PNG stills per drawn segment
   video_splits: [test]      # splits whose drawn segments also get an MP4 (ground truth | full | init_only)
+  methods: [toch, manipnet, grip]  # the Table 1 baselines scored beside GEARS (data/baseline_fits/<method>)
   workers: 2                # processes (one object's segments each; one drawn segment each)
   threads: 1
 

@@ -50,7 +50,8 @@ class EvaluateParams:
     """params.yaml ``evaluate``: splits scored (each needs data/fits/{split}.parquet),
     iv_pitch (m), render_sequences (segments of distinct objects drawn per split),
     render_frames (PNG stills per segment), video_splits (the splits whose drawn segments also
-    get an MP4; each must be one of splits), workers
+    get an MP4; each must be one of splits), methods (the Table 1 baselines scored beside
+    GEARS, each from data/baseline_fits/<method>), workers
     (processes: one object's segments each when scoring, one segment each when drawing),
     threads (torch, per process)."""
 
@@ -59,6 +60,7 @@ class EvaluateParams:
     render_sequences: int = 3
     render_frames: int = 2
     video_splits: tuple[str, ...] = ("test",)
+    methods: tuple[str, ...] = METHODS
     workers: int = 2
     threads: int = 1
 
@@ -71,6 +73,9 @@ def run(params: dict, timings: dict) -> dict:
     fps = frames_fps(FRAMES_DIR)   # the videos' playback rate: the frames cache's own
     if not cfg.splits or len(set(cfg.splits)) != len(cfg.splits):
         raise ParamsError(f"params.yaml: evaluate.splits must name at least one split, none twice, got {list(cfg.splits)}")
+    if not set(cfg.methods) <= set(METHODS) or len(set(cfg.methods)) != len(cfg.methods):
+        raise ParamsError(f"params.yaml: evaluate.methods must be distinct names among {list(METHODS)}, "
+                          f"got {list(cfg.methods)}")
     if not set(cfg.video_splits) <= set(cfg.splits):
         raise ParamsError(f"params.yaml: evaluate.video_splits must be among evaluate.splits {list(cfg.splits)}, "
                           f"got {list(cfg.video_splits)}")
@@ -80,8 +85,8 @@ def run(params: dict, timings: dict) -> dict:
         for split in cfg.splits:
             t0 = time.perf_counter()
             fits = FITS_DIR / f"{split}.parquet"
-            scores = score_split(hand_data, FRAMES_DIR, [fits] + [BASELINE_FITS / m / f"{split}.parquet" for m in METHODS],
-                                 split, cfg.iv_pitch, VARIANTS + METHODS, workers=cfg.workers, threads=cfg.threads,
+            scores = score_split(hand_data, FRAMES_DIR, [fits] + [BASELINE_FITS / m / f"{split}.parquet" for m in cfg.methods],
+                                 split, cfg.iv_pitch, VARIANTS + cfg.methods, workers=cfg.workers, threads=cfg.threads,
                                  parallel=parallel)
             out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
             segments[split] = {v: segment_sums(scores, v) for v in dict.fromkeys(scores["variant"])}

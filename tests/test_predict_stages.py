@@ -47,7 +47,7 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
               "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
               "predict": {"splits": ["test", "val"]},
               "fit_mano": {"iterations": 2, "workers": 2},
-              "evaluate": {"splits": ["val", "test"], "render_sequences": 1, "render_frames": 1, "workers": 2,
+              "evaluate": {"methods": [], "splits": ["val", "test"], "render_sequences": 1, "render_frames": 1, "workers": 2,
                            "video_splits": ["val", "test"]}}
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     return root, local
