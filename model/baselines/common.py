@@ -145,7 +145,8 @@ class FeatureFile:
 @dataclass
 class BaselineData:
     """What a baseline trains on: per split, the scenes and their cached features, in name
-    order (``load``); ``hand`` the right hand model (float32)."""
+    order (``load``); ``hand`` the right hand model (float32). ``val`` is empty when the
+    frames cache has no val segments (a tiny project): the method then trains without selection."""
 
     hand: "object"
     train: list[tuple[SegmentScene, dict[str, np.ndarray]]]
@@ -155,6 +156,8 @@ class BaselineData:
     def load(frames_dir: str | Path, cube_dir: str | Path, features_dir: str | Path, method: str, hand,
              settings: dict | None = None) -> "BaselineData":
         def split(name: str):
+            if split_sequences(Path(frames_dir), name).empty:   # e.g. no val objects in a tiny project
+                return []
             file = FeatureFile(Path(features_dir) / f"{name}.parquet", method, settings)
             return [(s, file.segment(s.name)) for s in segment_scenes(frames_dir, cube_dir, name)]
         return BaselineData(hand, split("train"), split("val"))

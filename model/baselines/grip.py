@@ -273,7 +273,8 @@ def train(data, p: Params, run_dir: str | Path, live_dir: str | Path) -> tuple[G
     run_dir, live_dir = Path(run_dir), Path(live_dir)
     sub = HandSubset.of(data.hand, vertex_order(data.hand, p.loss_verts))
     train_arrays, train_bounds = _split_arrays(data.train, sub, p)
-    val_arrays, val_bounds = _split_arrays(data.val, sub, p)
+    has_val = bool(data.val)      # a tiny project may have no val split: train without selection
+    val_arrays, val_bounds = _split_arrays(data.val, sub, p) if has_val else (None, None)
     seed_everything(p.seed)
     model = GripNet(train_arrays["x"].shape[1], p.width, p.latent, p.cnet_blocks, p.n_field, p.dropout,
                     p.rnet_verts, p.rnet_width, p.rnet_blocks)
@@ -282,17 +283,19 @@ def train(data, p: Params, run_dir: str | Path, live_dir: str | Path) -> tuple[G
 
     def config(epochs: int, batch: int) -> TrainConfig:
         return TrainConfig(epochs=epochs, batch_size=batch, lr=p.lr, t0=max(epochs, 1), eta_min=p.eta_min,
-                           seed=p.seed, select_best=True)
+                           seed=p.seed, select_best=has_val)
 
     result = train_loop(model.cnet, WindowSet(train_arrays, train_bounds, p.window, p.train_stride),
                         partial(cnet_loss, sub=sub, p=p), config(p.cnet_epochs, p.batch_size), run_dir / "cnet",
-                        val_dataset=WindowSet(val_arrays, val_bounds, p.window, p.window), live_dir=live_dir / "cnet")
+                        val_dataset=WindowSet(val_arrays, val_bounds, p.window, p.window) if has_val else None,
+                        live_dir=live_dir / "cnet")
     history += [{"stage": "cnet", **h} for h in result.history]
     model.cnet.eval()
     rnet_train = _rnet_arrays(model.cnet, data.train, train_arrays, train_bounds, sub, p, p.rnet_stride)
-    rnet_val = _rnet_arrays(model.cnet, data.val, val_arrays, val_bounds, sub, p, 1)
+    rnet_val = _rnet_arrays(model.cnet, data.val, val_arrays, val_bounds, sub, p, 1) if has_val else None
     result = train_loop(model.rnet, FrameSet(rnet_train), partial(rnet_loss, sub=sub, p=p),
-                        config(p.rnet_epochs, p.rnet_batch_size), run_dir / "rnet", val_dataset=FrameSet(rnet_val),
+                        config(p.rnet_epochs, p.rnet_batch_size), run_dir / "rnet",
+                        val_dataset=FrameSet(rnet_val) if has_val else None,
                         live_dir=live_dir / "rnet")
     history += [{"stage": "rnet", **h} for h in result.history]
     return model.eval(), history
