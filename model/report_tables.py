@@ -73,7 +73,7 @@ def table2(size_scores: dict) -> str:
     lines = ["| objects | method | PD (mm) ours / paper | IV (cm³) ours / paper | MPJPE (mm) | C-IoU (%) | "
              "PD − GEARS | IV − GEARS |", "|---|---|---|---|---|---|---|---|"]
     for group, s in size_scores.items():
-        if not isinstance(s, dict) or "full" not in s:
+        if not isinstance(s, dict) or "full" not in s or "sequences" not in s:   # groups, not the run's records
             continue
         for name in ("full", "grip", "manipnet"):
             if name not in s:

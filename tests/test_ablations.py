@@ -137,6 +137,15 @@ def test_make_tables_refuses_unknown_rows_and_a_repository_without_results(tmp_p
         run_ablations(tmp_path / "empty", None, runner=FakeDvc({}))
 
 
+def test_table2_has_a_row_per_group_and_method_and_skips_the_runs_records():
+    size = {"x1p5": _scores(10.0, {"grip": 12.0, "manipnet": 8.0}), "fit_error_mm": {"full": 1.0, "grip": 2.0},
+            "takes": 1}
+    from model.report_tables import table2
+    rows = table2(size).splitlines()[2:]
+    assert len(rows) == 3 and rows[0].startswith("| x1p5 (3 seg, 90 fr) | GEARS | 1.00 / 7.44 |")
+    assert "| GRIP | 1.20 / 7.92 |" in rows[1] and "+0.20 [+0.19, +0.21]" in rows[1]
+
+
 def test_the_report_says_when_table3_was_not_run():
     s = {"test": _scores(10.0, {"grip": 12.0}), "val": _scores(9.0, {"grip": 11.0})}
     text = report(s, {"full": {"epochs": 8}}, records={}, segments=None)
