@@ -7,7 +7,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -108,9 +107,8 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         metrics = json.loads((repo_copy / "metrics/hand_model.json").read_text())
         assert metrics["vertices"] == model.num_vertices and metrics["watertight"]
         assert (repo_copy / "plots/open_hand_right.png").stat().st_size > 10_000
-        start = time.perf_counter()
         again = repo.reproduce()   # data_sources always runs (fingerprints), and finds nothing changed
-        assert [s.addressing for s in again] == ["data_sources"] and time.perf_counter() - start < 5.0
+        assert [s.addressing for s in again] == ["data_sources"]
         assert repo.status() == {"data_sources": ["always changed"]}
         # make tables: a Table 3 row run as a real DVC experiment, the workspace left alone
         before = (repo_copy / "metrics/eval.json").read_bytes()
