@@ -22,6 +22,7 @@ from model.sensor_inputs import Scene, to_world
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from pipeline.geometry.sensors import ObjectPoints
 from pipeline.hand.layer import HandModel
+from tests.analytic_shapes import rot_z, sphere_points as analytic_sphere
 
 CENTRE = np.array([0.02, -0.01, 0.03])    # the sphere's centre in the object's own frame (m)
 RADIUS = 0.05
@@ -37,18 +38,9 @@ def geom(hand):
     return hand_geometry(hand, 100)
 
 
-def rot_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-
-
 def sphere_points(n: int = 20000) -> ObjectPoints:
     """A Fibonacci sample of the sphere (CENTRE, RADIUS)."""
-    k = np.arange(n) + 0.5
-    z = 1 - 2 * k / n
-    phi = np.pi * (1 + 5 ** 0.5) * k
-    normals = np.stack([np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z], 1)
-    return ObjectPoints(CENTRE + RADIUS * normals, normals)
+    return analytic_sphere(CENTRE, RADIUS, n)
 
 
 def sphere_mesh() -> trimesh.Trimesh:
