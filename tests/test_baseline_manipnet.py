@@ -14,7 +14,7 @@ import trimesh
 
 from model.baselines import manipnet
 from model.baselines.common import BaselineData, SegmentScene
-from model.baselines.manipnet_features import (SurfaceProbe, ambient_sensor, chain_rotations, grid_centres,
+from model.baselines.manipnet_features import (SurfaceProbe, ambient_sensor, chain_rotations,
                                                hand_geometry, pose_sensors, skin_vertices, trajectory_features)
 from model.baselines.manipnet_net import ManipNet
 from model.predictions import SegmentData
