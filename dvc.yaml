@@ -1248,8 +1248,6 @@ stages:
     - pipeline/params.py
     - pipeline/safe_pickle.py
     - stages/__init__.py
-    - stages/cube.py
-    - stages/objects.py
     - stages/stage.py
     - data/objects
     - models/init.pt

@@ -232,13 +232,13 @@ baselines:
     w_corr: 20.0           # weight of the corr loss
     w_dist: 5.0            # weight of the contact-weighted dist loss
     time_reverse: 0.5      # probability of a time-reversed training window
-    epochs: 3
+    epochs: 6
     batch_size: 16
     lr: 0.0008
-    t0: 3                  # cosine period (epochs): one decay over the run
+    t0: 6                  # cosine period (epochs): one decay over the run
     eta_min: 0.0001
     seed: 0
-    threads: 1
+    threads: 2
     mask_threshold: 0.9    # predicted mask probability (pos_weight 6 inflates it); chosen on val
     fit_steps: 40          # Adam steps of the hand fit to the corrected field (wrist kept at the trajectory)
     fit_lr: 0.1

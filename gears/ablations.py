@@ -22,7 +22,7 @@ from typing import Callable, Sequence
 
 from tqdm import tqdm
 
-from model.ablations import ROWS, Ablation, row_key, row_record
+from model.ablations import ROWS, Ablation, row_key, row_record, row_settings
 from pipeline.atomic import atomic_write_text
 from pipeline.errors import UserError
 
@@ -102,7 +102,7 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
         rev = experiment_rev(name, lambda c: runner(c, root))
         if rev is None:
             log.info("%s: dvc exp run %s (%s)", row.name, name, ", ".join(f"{k}={v}" for k, v in row.overrides))
-            sets = [a for k, v in row.overrides for a in ("-S", f"{k}={param_value(v)}")]
+            sets = [a for k, v in row_settings(row) for a in ("-S", f"{k}={param_value(v)}")]
             runner([dvc, "exp", "run", "--temp", "-n", name, *sets, target], root)
             rev = experiment_rev(name, lambda c: runner(c, root))
             if rev is None:

@@ -36,13 +36,23 @@ ROWS = (
     Ablation("iterative", "iterative refinement (1 pass)", (("predict.refine_iterations", 1),), (7.37, 19.2)),
 )
 FULL_PAPER = (7.24, 22.7)
+# Set in every row's experiment besides its own overrides: a row needs only GEARS's ``full``
+# scores, so its evaluate scores no Table 1 method and draws no video (the scores of the
+# variants it does score are the same: each variant is scored on its own).
+ROW_SETTINGS = (("evaluate.methods", []), ("evaluate.video_splits", []))
 TABLE_METRICS = ("mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct")
 
 
+def row_settings(row: Ablation) -> tuple[tuple[str, object], ...]:
+    """Every param a row's experiment sets: its overrides, then :data:`ROW_SETTINGS`."""
+    return row.overrides + ROW_SETTINGS
+
+
 def row_key(row: Ablation, base: str) -> str:
-    """What a finished row's record must match to be reused: its overrides and ``base`` (a
-    digest of the pipeline behind the full model), as a short sha256."""
-    return hashlib.sha256(json.dumps([row.overrides, base], sort_keys=True, default=str).encode()).hexdigest()[:16]
+    """What a finished row's record must match to be reused: the params its experiment sets
+    (:func:`row_settings`) and ``base`` (a digest of the pipeline behind the full model), as a
+    short sha256."""
+    return hashlib.sha256(json.dumps([row_settings(row), base], sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def row_record(row: Ablation, key: str, experiment: str, eval_scores: dict, segment_scores: dict) -> dict:

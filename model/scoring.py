@@ -24,7 +24,8 @@ import torch
 from model.predictions import (VARIANTS, fitted_hand, map_segment_groups, read_segment, read_variant_table,
                                segment_object_mesh, split_sequences)
 from pipeline.data.feature_cache import CacheError
-from pipeline.evaluation.metrics import CIOU_FRAME_SET, IV_PITCH, ObjectGeometry, evaluate_sequence
+from pipeline.evaluation.metrics import (CIOU_FRAME_SET, IV_PITCH, ObjectGeometry, evaluate_sequence,
+                                         ground_truth_contacts)
 from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import HandModelData
 from pipeline.parallel import ParallelParams
@@ -67,6 +68,8 @@ class _ScoreJob:
             seg = read_segment(self.frames_dir, seq)
             gt_v, gt_j = ground_truth_hand(self.hand_data, seq["hand_template"], seg.global_orient, seg.hand_pose,
                                            seg.transl)
+            gt_maps = ground_truth_contacts(gt_v, self.hand_data.faces, obj, seg.scene.object_rot,
+                                            seg.scene.object_transl)
             scored = []
             for variant in self.variants:
                 if (variant, seg.name) not in fits.index:
@@ -74,7 +77,8 @@ class _ScoreJob:
                                      f"(rerun fit_mano)")
                 pred_v, pred_j = fitted_hand(hand, fits.loc[(variant, seg.name)])
                 res = evaluate_sequence(pred_v, gt_v, pred_j, gt_j, self.hand_data.faces, obj, seg.scene.object_rot,
-                                        seg.scene.object_transl, iv_pitch=self.iv_pitch)
+                                        seg.scene.object_transl, iv_pitch=self.iv_pitch,
+                                        gt_contacts=gt_maps)
                 scored.append({"variant": variant, "sequence": seg.name, "object": key[0], "frames": res["frames"],
                                **{k: res[k] for k in METRIC_KEYS},
                                **{f"{k}_per_frame": res[f"{k}_per_frame"] for k in METRIC_KEYS}})

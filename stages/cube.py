@@ -6,26 +6,16 @@ per frame of data/frames, and metrics/cube.json (frames, valid fraction, bytes p
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 from pathlib import Path
 
-from pipeline.data.sensor_cache import CubeParams, build_cube, rest_cube_center
+from pipeline.data.sensor_cache import build_cube, cube_params
 from pipeline.parallel import parallel_params
-from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
 OUT_DIR = Path("data/cube")
 METRICS = Path("metrics/cube.json")
-
-
-def cube_params(params: dict) -> CubeParams:
-    """sensor.cube as CubeParams, the centre resolved (null: the rest hand's box centre)."""
-    cfg = dataclass_params(CubeParams, section(section(params, "sensor"), "cube", "params.yaml: sensor"), "sensor.cube")
-    if cfg.center is None:
-        cfg = dataclasses.replace(cfg, center=rest_cube_center(hand_model_path(params)))
-    return cfg
 
 
 def run(params: dict, timings: dict) -> dict:

@@ -9,26 +9,14 @@ from __future__ import annotations
 
 import logging
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.data.objects import folder_objects, grab_objects, primitive_objects, write_library
+from pipeline.data.objects import ObjectsParams, folder_objects, grab_objects, primitive_objects, write_library
 from pipeline.params import ParamsError, dataclass_params, section
 from stages.stage import run_stage
 
 OUT_DIR = Path("data/objects")
 log = logging.getLogger("stages.objects")
-
-
-@dataclass(frozen=True)
-class ObjectsParams:
-    """params.yaml ``objects``: source (grab | primitives | folder), folder (the mesh folder
-    of source folder), sample_points (dense surface sample per object), seed."""
-
-    source: str = "grab"
-    folder: str | None = None
-    sample_points: int = 8192
-    seed: int = 0
 
 
 def run(params: dict, timings: dict) -> None:

@@ -36,13 +36,13 @@ from model.size_benchmark import (GEARS, SizeBenchmarkParams, benchmark_mocap_pa
 from model.trained_predictor import load_predictor
 from pipeline.atomic import atomic_dir, atomic_path
 from pipeline.data.frames import FrameParams
+from pipeline.data.objects import ObjectsParams
+from pipeline.data.sensor_cache import cube_params
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
 from pipeline.hand.layer import load_hand_model
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
-from stages.cube import cube_params
-from stages.objects import ObjectsParams
 from stages.stage import run_stage
 
 OBJECTS_DIR = Path("data/objects")

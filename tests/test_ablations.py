@@ -108,8 +108,9 @@ def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_chan
     assert run_ablations(root, ["r0", "no_attention"], runner=dvc) == ["r0", "no_attention"]
     runs = [c for c in dvc.commands if c[:3] == ["dvc", "exp", "run"]]
     assert runs[0][3:] == ["--temp", "-n", f"table3-r0-{row_key(ROWS[0], pipeline_digest(root))[:8]}",
-                           "-S", "sensor.sphere.radius=0.0", "evaluate"]
-    assert runs[1][-3:] == ["-S", "train_disp.use_attention=false", "evaluate"]
+                           "-S", "sensor.sphere.radius=0.0", "-S", "evaluate.methods=[]",
+                           "-S", "evaluate.video_splits=[]", "evaluate"]
+    assert runs[1][6:8] == ["-S", "train_disp.use_attention=false"]
     records = read_records(root / "reports/ablations")
     assert set(records) == {"r0", "no_attention"}
     # a second run reuses the records: no experiment

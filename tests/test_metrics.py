@@ -10,6 +10,7 @@ import torch
 import trimesh
 
 from pipeline.evaluation.metrics import (ObjectGeometry, contact_iou_pct, contact_maps, evaluate_sequence,
+                                         ground_truth_contacts,
                                          hand_object_metrics, intersection_volume_cm3, mpjpe20_mm, mpjpe_mm,
                                          penetration_depth_mm)
 from pipeline.evaluation.seal import boundary_edges, seal_hand
@@ -213,6 +214,25 @@ def test_identical_hands_have_full_contact_iou(open_hand):
     # the palm rests 1 mm deep in the box top: PD against trimesh's signed distance (+ inside)
     depth = max(trimesh.proximity.signed_distance(box, v).max(), 0.0) * 1e3
     assert 0.3 < depth <= 1.0 + 1e-6 and res["pd_mm"] == pytest.approx(depth, abs=1e-4)
+
+
+def test_given_ground_truth_contacts_score_like_computed_ones(open_hand):
+    # the ground truth's maps computed once and passed in (evaluate: one per segment, every
+    # variant against it) give the same scores as computing them per call
+    v, j, f = _posed(open_hand)
+    obj = ObjectGeometry.from_mesh(_palm_box(v, 0.001))
+    gt = np.stack([v, v + [0.0, 0.002, 0.0]])
+    pred = np.stack([v + [0.0, 0.001, 0.0], v])
+    rot, transl = np.stack([np.eye(3)] * 2), np.zeros((2, 3))
+    maps = ground_truth_contacts(gt, f, obj, rot, transl)
+    assert maps.shape == (2, len(obj.vertices)) and maps[0].any()
+    a = evaluate_sequence(pred, gt, np.stack([j, j]), np.stack([j, j]), f, obj, rot, transl)
+    b = evaluate_sequence(pred, gt, np.stack([j, j]), np.stack([j, j]), f, obj, rot, transl, gt_contacts=maps)
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    with pytest.raises(ValueError, match="gt_contacts"):
+        evaluate_sequence(pred, gt, np.stack([j, j]), np.stack([j, j]), f, obj, rot, transl, gt_contacts=maps[:1])
 
 
 def test_a_hand_away_from_the_object_scores_zero(open_hand):

@@ -24,7 +24,7 @@ from pipeline.hand.open_hand.build import OpenHandParams
 from pipeline.parallel import ParallelParams
 from pipeline.params import dataclass_params, load_params
 from stages.evaluate import EvaluateParams
-from stages.objects import ObjectsParams
+from pipeline.data.objects import ObjectsParams
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -65,13 +65,13 @@ class Params:
     w_corr: float = 20.0
     w_dist: float = 5.0
     time_reverse: float = 0.5           # probability of a time-reversed training window
-    epochs: int = 3
+    epochs: int = 6
     batch_size: int = 16
     lr: float = 8e-4
-    t0: int = 3                         # cosine period (epochs): one decay over the run
+    t0: int = 6                         # cosine period (epochs): one decay over the run
     eta_min: float = 1e-4
     seed: int = 0
-    threads: int = 1
+    threads: int = 2
     mask_threshold: float = 0.9         # predicted mask probability (pos_weight 6 inflates it)
     fit_steps: int = 40
     fit_lr: float = 0.1

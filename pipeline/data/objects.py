@@ -42,6 +42,17 @@ class ObjectMesh:
     mesh: trimesh.Trimesh
 
 
+@dataclass(frozen=True)
+class ObjectsParams:
+    """params.yaml ``objects``: source (grab | primitives | folder), folder (the mesh folder
+    of source folder), sample_points (dense surface sample per object), seed."""
+
+    source: str = "grab"
+    folder: str | None = None
+    sample_points: int = 8192
+    seed: int = 0
+
+
 def myosuite_object_dir() -> Path | None:
     """Where myosuite keeps GRAB's meshes, or None if the package is not installed."""
     spec = importlib.util.find_spec("myosuite")

@@ -12,6 +12,7 @@ same for any worker count.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import zlib
@@ -36,6 +37,7 @@ from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, spher
 from pipeline.hand.ik import analytic_ik
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import ParallelParams, map_jobs
+from pipeline.params import dataclass_params, hand_model_path, section
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +68,14 @@ def rest_cube_center(hand_path: str | Path) -> tuple[float, float, float]:
     with torch.no_grad():
         rest = hand(torch.zeros(1, 3, dtype=torch.float64), torch.zeros(1, 45, dtype=torch.float64))
     return rest_hand_center(hand.v_template.numpy(), rest.joints[0, 0].numpy())
+
+
+def cube_params(params: dict) -> CubeParams:
+    """sensor.cube as CubeParams, the centre resolved (null: the rest hand's box centre)."""
+    cfg = dataclass_params(CubeParams, section(section(params, "sensor"), "cube", "params.yaml: sensor"), "sensor.cube")
+    if cfg.center is None:
+        cfg = dataclasses.replace(cfg, center=rest_cube_center(hand_model_path(params)))
+    return cfg
 
 
 def cache_params(params: CubeParams) -> dict:

@@ -330,15 +330,24 @@ def contact_maps(obj: ObjectGeometry, hand_vertices: np.ndarray, hand_faces: np.
                                threshold=threshold).contacts
 
 
+def ground_truth_contacts(gt_vertices: np.ndarray, hand_faces: np.ndarray, obj: ObjectGeometry,
+                          object_rotations: np.ndarray, object_translations: np.ndarray) -> np.ndarray:
+    """Contact maps (T,N) bool of the ground-truth hand gt_vertices (T,V,3) metres, world
+    frame, on the object at its poses (T,3,3), (T,3): what every prediction's C-IoU is against."""
+    return contact_maps(obj, to_object_frame(gt_vertices, object_rotations, object_translations), hand_faces)
+
+
 def evaluate_sequence(pred_vertices: np.ndarray, gt_vertices: np.ndarray, pred_joints: np.ndarray,
                       gt_joints: np.ndarray, hand_faces: np.ndarray, object_mesh: trimesh.Trimesh | ObjectGeometry,
                       object_rotations: np.ndarray, object_translations: np.ndarray,
-                      iv_pitch: float = IV_PITCH) -> dict:
+                      iv_pitch: float = IV_PITCH, gt_contacts: np.ndarray | None = None) -> dict:
     """All four metrics of a predicted hand sequence against the ground truth.
 
     pred/gt_vertices (T,V,3), pred/gt_joints (T,21,3) metres, world frame; hand_faces
     (F,3); object_mesh in its own frame (or prepared); object_rotations (T,3,3) and
-    object_translations (T,3): object vertices at frame t are ``R_t v + t_t``; iv_pitch (m).
+    object_translations (T,3): object vertices at frame t are ``R_t v + t_t``; iv_pitch (m);
+    gt_contacts (T,N) bool: the ground truth's :func:`ground_truth_contacts`, when several
+    predictions of one ground truth are scored (computed here when None).
     PD and IV are the prediction's. Returns ``mpjpe_mm`` (21 joints), ``mpjpe20_mm`` (the
     20 predicted: the wrist left out), ``pd_mm``, ``iv_cm3``, ``ciou_pct`` (floats; C-IoU
     over the ground-truth contact frames) and ``<metric>_per_frame`` arrays (T,) beside
@@ -347,9 +356,11 @@ def evaluate_sequence(pred_vertices: np.ndarray, gt_vertices: np.ndarray, pred_j
     """
     obj = object_mesh if isinstance(object_mesh, ObjectGeometry) else ObjectGeometry.from_mesh(object_mesh)
     pred_local = to_object_frame(pred_vertices, object_rotations, object_translations)
-    gt_local = to_object_frame(gt_vertices, object_rotations, object_translations)
     pred = hand_object_metrics(obj, pred_local, hand_faces, contacts=True, iv_pitch=iv_pitch)
-    gt_maps = contact_maps(obj, gt_local, hand_faces)
+    gt_maps = (ground_truth_contacts(gt_vertices, hand_faces, obj, object_rotations, object_translations)
+               if gt_contacts is None else gt_contacts)
+    if gt_maps.shape != pred.contacts.shape:
+        raise ValueError(f"gt_contacts has shape {gt_maps.shape}, the prediction's maps {pred.contacts.shape}")
     mpjpe, mpjpe_frames = mpjpe_mm(pred_joints, gt_joints)
     mpjpe20, mpjpe20_frames = mpjpe20_mm(pred_joints, gt_joints)
     ciou, ciou_frames = contact_iou_pct(pred.contacts, gt_maps)
