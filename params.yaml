@@ -228,8 +228,6 @@ baselines:
     input_skip: true       # the decoder also sees each point's input field (ours)
     wrist_input: true      # the network also sees each point in the wrist's frame (ours)
     residual: true         # corr / dist heads: offsets from the input's where it has a hit (ours)
-    regions: 0             # >0: classify each contact's hand region among this many anchors (ours); 0: regress corr
-    w_region: 1.0          # weight of the region cross-entropy
     pos_weight: 6.0        # BCE positive weight of the mask
     w_corr: 20.0           # weight of the corr loss
     w_dist: 5.0            # weight of the contact-weighted dist loss

@@ -21,7 +21,7 @@ from model.baselines.toch_field import (
     farthest_point_sampling,
 )
 from model.baselines.toch_fit import fit_pose, hand_joints, posed_points, skinned_basis
-from model.baselines.toch_net import TochNet, build, field_loss, region_labels, region_loss
+from model.baselines.toch_net import TochNet, build, field_loss
 from model.sensor_inputs import Scene
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.geometry.sensors import ObjectPoints
@@ -194,41 +194,6 @@ def test_residual_network_starts_at_the_input_field():
     torch.testing.assert_close(net(x, geom)[..., 1:][hit], x[..., 4:8][hit] + 0.5)
 
 
-def test_region_head_labels_and_anchors(hand):
-    torch.manual_seed(0)
-    net = TochNet(17, (8, 16), 16, 8, 8, (16, 8), input_skip=True, residual=True, regions=6)
-    x, geom = torch.randn(2, 7, 20, 17), torch.randn(2, 20, 6)
-    out = net(x, geom)
-    assert out.shape == (2, 7, 20, 11)
-    again = build(net.config)
-    again.load_state_dict(net.state_dict())
-    torch.testing.assert_close(again(x, geom), out)
-    # the anchors are template vertices in the field's normalized coordinates
-    template = hand.v_template.double().numpy()
-    anchors = toch.region_anchors(template, 6)
-    centre, scale = toch.template_frame(template)
-    dist = np.linalg.norm((anchors * scale + centre)[:, None] - template[None], axis=-1).min(1)
-    assert anchors.shape == (6, 3) and dist.max() < 1e-6 and len(np.unique(anchors, axis=0)) == 6
-    # a correspondence is labelled with its nearest anchor (brute force)
-    a = torch.from_numpy(anchors)
-    corr = a[[3, 0, 5]] + 0.01 * torch.randn(3, 3)
-    expected = torch.cdist(corr.double(), a.double()).argmin(-1)
-    assert region_labels(corr, a).tolist() == expected.tolist() == [3, 0, 5]
-    # the loss: cross-entropy on true contacts only; exact logits give ~0, none -> 0
-    target = torch.zeros(1, 1, 3, 5)
-    target[0, 0, :2, 0] = 1
-    target[0, 0, :, 2:] = corr
-    logits = torch.full((1, 1, 3, 6), -30.0)
-    logits[0, 0, 0, 3] = logits[0, 0, 1, 0] = 30.0
-    logits[0, 0, 2, 1] = 30.0                                    # wrong, but no contact there
-    assert region_loss(logits, target, a).item() < 1e-6
-    logits[0, 0, 1] = 0.0                                        # uniform at one contact: ln 6 / 2
-    assert region_loss(logits, target, a).item() == pytest.approx(np.log(6) / 2, rel=1e-5)
-    assert region_loss(logits, torch.zeros(1, 1, 3, 5), a).item() == 0.0
-    with pytest.raises(ValueError, match="regions"):
-        toch.Params(regions=1)
-
-
 def test_points_in_the_wrist_frame():
     """A point 1 cm along the object's x, the object 5 cm along the world's y, the wrist at
     the world's origin turned 90 degrees about z: the point sits at (5, -1, 0) cm in the
@@ -277,10 +242,9 @@ def _synthetic_scene(hand: HandModel, split: str, frames: int = 32, seed: int = 
     return SimpleNamespace(seq=seq, data=data, mesh=box, points=points, name=seq["sequence"], num_frames=frames)
 
 
-@pytest.mark.parametrize("regions", [0, 8])
-def test_end_to_end_tiny(hand, tmp_path, one_torch_thread, regions):
+def test_end_to_end_tiny(hand, tmp_path, one_torch_thread):
     p = toch.Params(n_points=48, enc_widths=(8, 16), gru_hidden=16, latent=8, dec_hidden=8, dec_widths=(16, 8),
-                    epochs=16, t0=16, batch_size=2, lr=5e-3, window=16, train_stride=4, fit_steps=10, regions=regions)
+                    epochs=16, t0=16, batch_size=2, lr=5e-3, window=16, train_stride=4, fit_steps=10)
     train = [_synthetic_scene(hand, "train", seed=0)]
     val = [_synthetic_scene(hand, "val", seed=5)]
     feats = [toch.extract(s, hand, p) for s in train]
@@ -294,12 +258,6 @@ def test_end_to_end_tiny(hand, tmp_path, one_torch_thread, regions):
     again = toch.build(model.config)
     again.load_state_dict(model.state_dict())
     torch.testing.assert_close(again.mean_pose, model.mean_pose)
-    if regions:   # every predicted correspondence is one of the anchors
-        geom, local = toch.segment_inputs(val[0], p)
-        field = toch.predict_field(again.eval(), data.val[0][1]["input"], geom, p.window, p.predict_stride, local)
-        assert field.shape == (32, 48, 5)
-        anchors = model.region_anchors.double().numpy()
-        assert np.abs(field[..., 2:][..., None, :] - anchors).max(-1).min(-1).max() < 1e-6
     joints = toch.predict(again.eval(), val[0], data.val[0][1], hand, p)
     assert joints.shape == (32, 21, 3) and np.isfinite(joints).all()
     np.testing.assert_allclose(joints[:, 0], val[0].data.scene.wrist_pos, atol=1e-5)   # the wrist is kept

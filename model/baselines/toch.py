@@ -32,10 +32,9 @@ from model.baselines.toch_field import (
     correspondence_field,
     decimated_faces,
     farthest_point_sampling,
-    template_frame,
 )
 from model.baselines.toch_fit import fit_pose, hand_joints
-from model.baselines.toch_net import TochNet, field_loss, region_loss
+from model.baselines.toch_net import TochNet, field_loss
 from model.baselines.toch_net import build as build_net
 from model.train import TrainConfig, seed_everything
 from model.train import train as train_loop
@@ -62,8 +61,6 @@ class Params:
     input_skip: bool = True             # the decoder also sees each point's input field (ours)
     wrist_input: bool = True            # the network also sees each point in the wrist's frame (ours)
     residual: bool = True               # corr / dist heads: offsets from the input's where it has a hit (ours)
-    regions: int = 0                    # >0: classify each contact's hand region among this many (ours); 0: regress corr
-    w_region: float = 1.0               # weight of the region cross-entropy
     pos_weight: float = 6.0
     w_corr: float = 20.0
     w_dist: float = 5.0
@@ -90,8 +87,6 @@ class Params:
             raise ValueError(f"baselines.toch.target_shape must be 'subject' or 'zero', got {self.target_shape!r}")
         if self.n_points < 1 or self.window < 1 or self.train_stride < 1 or self.predict_stride < 1:
             raise ValueError("baselines.toch: n_points, window and strides must be positive")
-        if self.regions < 0 or self.regions == 1:
-            raise ValueError(f"baselines.toch.regions must be 0 (regress corr) or at least 2, got {self.regions}")
 
 
 FEATURE_FIELDS = ("n_points", "max_dist", "ray_faces", "target_shape")
@@ -223,25 +218,13 @@ class WindowDataset(Dataset):
         return {"x": x[s:s + self.window], "y": y[s:s + self.window], "geom": g}
 
 
-def region_anchors(template: np.ndarray, regions: int) -> np.ndarray:
-    """(R,3) float32: R farthest-point template vertices (V,3) in normalized template
-    coordinates (:func:`template_frame`), the anchors of the hand regions the network classifies."""
-    template = np.asarray(template, np.float64)
-    centre, scale = template_frame(template)
-    return ((template[farthest_point_sampling(template, regions)] - centre) / scale).astype(np.float32)
-
-
 def _loss_fn(p: Params):
     def loss(model, batch):
         x, y = batch["x"], batch["y"]
         if model.training and p.time_reverse > 0:
             flip = (torch.rand(len(x)) < p.time_reverse)[:, None, None, None]
             x, y = torch.where(flip, x.flip(1), x), torch.where(flip, y.flip(1), y)
-        out = model(x, batch["geom"])
-        value = field_loss(out[..., :5], y, p.pos_weight, p.w_corr, p.w_dist)
-        if p.regions:
-            value = value + p.w_region * region_loss(out[..., 5:], y, model.region_anchors)
-        return value
+        return field_loss(model(x, batch["geom"]), y, p.pos_weight, p.w_corr, p.w_dist)
     return loss
 
 
@@ -258,9 +241,7 @@ def train(data, p: Params, run_dir, live_dir):
     val_segs = [(f["input"], target_field(s, data.hand, p), *segment_inputs(s, p)) for s, f in data.val]
     seed_everything(p.seed)
     model = TochNet(17 if p.wrist_input else 11, p.enc_widths, p.gru_hidden, p.latent, p.dec_hidden, p.dec_widths,
-                    p.input_skip, p.residual, p.regions)
-    if p.regions:
-        model.region_anchors.copy_(torch.from_numpy(region_anchors(data.hand.v_template.double().numpy(), p.regions)))
+                    p.input_skip, p.residual)
     poses = np.concatenate([s.data.hand_pose for s, _ in data.train])
     model.mean_pose.copy_(torch.as_tensor(poses.mean(0), dtype=torch.float32))
     templates = np.stack([np.asarray(s.seq["hand_template"], np.float64).reshape(-1, 3) for s, _ in data.train])
@@ -280,13 +261,12 @@ def predict_field(model: TochNet, field: np.ndarray, geom: np.ndarray, window: i
                   local: np.ndarray | None = None) -> np.ndarray:
     """The denoised field (T,P,5) [mask probability, dist m, corr 3] of an input field (T,P,5):
     windows of ``window`` frames every ``stride`` (the last one ends at T), overlaps averaged
-    (mask and region logits averaged before the sigmoid / argmax). With a region head, each
-    point's corr is the anchor of its most likely region."""
+    (mask logits averaged before the sigmoid)."""
     t = len(field)
     x = torch.from_numpy(network_input(field, geom, local))
     g = torch.from_numpy(geom)[None]
     starts = [0] if t <= window else sorted(set(range(0, t - window + 1, stride)) | {t - window})
-    acc = torch.zeros(t, field.shape[1], 5 + model.config.get("regions", 0))
+    acc = torch.zeros(t, field.shape[1], 5)
     count = torch.zeros(t, 1, 1)
     with torch.no_grad():
         xs = torch.stack([x[s:s + window] for s in starts])
@@ -295,12 +275,10 @@ def predict_field(model: TochNet, field: np.ndarray, geom: np.ndarray, window: i
             acc[s:s + window] += out[k]
             count[s:s + window] += 1
     out = (acc / count).numpy().astype(np.float64)
-    res = np.empty(out.shape[:-1] + (5,))
+    res = np.empty_like(out)
     res[..., 0] = 1 / (1 + np.exp(-out[..., 0]))
     res[..., 1] = out[..., 4] / 10
     res[..., 2:] = out[..., 1:4]
-    if model.region_head is not None:
-        res[..., 2:] = model.region_anchors.double().numpy()[out[..., 5:].argmax(-1)]
     return res
 
 

@@ -6,10 +6,7 @@ Encoder: point blocks over each frame's object points (input per point: xyz / ob
 mask, corr 3, dist x10, normal 3 = 11), max-pooled to a frame feature, a bidirectional GRU
 over the window's frames, a linear map to a small latent per frame. Decoder: a bidirectional
 GRU over the latents, broadcast to every point (with its xyz and normal), point blocks, heads:
-mask logit, corr (3, normalized template space), dist x10 (1), and with ``regions`` R > 0 (ours)
-R logits of the hand region each point touches (:func:`region_labels`: the nearest of R
-anchor points on the template), so a contact's correspondence can be a class instead of a
-regressed template coordinate (MSE regression blurs between hand parts).
+mask logit, corr (3, normalized template space), dist x10 (1).
 (``residual``, ours too: at points where the flat hand's input field has a hit, the corr and
 dist heads are offsets from its corr and dist; the heads start at zero, so the untrained
 network returns the input's correspondences, a far better start than their mean.)
@@ -41,16 +38,16 @@ class PointBlock(nn.Module):
 
 class TochNet(nn.Module):
     """x (B,T,P,in_channels) input field with point geometry (11 channels, then e.g. the
-    point and normal in the wrist's frame), geom (B,P,6) xyz / radius + normal -> (B,T,P,5+R):
-    mask logit, corr (3), dist x10, then the R = ``regions`` region logits."""
+    point and normal in the wrist's frame), geom (B,P,6) xyz / radius + normal -> (B,T,P,5):
+    mask logit, corr (3), dist x10."""
 
     def __init__(self, in_channels: int = 11, enc_widths: tuple[int, ...] = (32, 64, 128), gru_hidden: int = 128,
                  latent: int = 32, dec_hidden: int = 64, dec_widths: tuple[int, ...] = (64, 32),
-                 input_skip: bool = False, residual: bool = False, regions: int = 0) -> None:
+                 input_skip: bool = False, residual: bool = False) -> None:
         super().__init__()
         self.config = {"in_channels": in_channels, "enc_widths": list(enc_widths), "gru_hidden": gru_hidden,
                        "latent": latent, "dec_hidden": dec_hidden, "dec_widths": list(dec_widths),
-                       "input_skip": input_skip, "residual": residual, "regions": regions}
+                       "input_skip": input_skip, "residual": residual}
         self.input_skip, self.residual = input_skip, residual
         widths = [in_channels, *enc_widths]
         self.enc_points = nn.Sequential(*[PointBlock(a, b) for a, b in zip(widths[:-1], widths[1:])])
@@ -64,11 +61,8 @@ class TochNet(nn.Module):
         if residual:
             nn.init.zeros_(self.head.weight)
             nn.init.zeros_(self.head.bias)
-        self.region_head = nn.Linear(dec_widths[-1], regions) if regions else None
         self.register_buffer("mean_pose", torch.zeros(45))   # the fit's start and prior (set by training)
         self.register_buffer("mean_betas", torch.zeros(10))  # the fit's hand shape (set by training)
-        if regions:   # the regions' anchors (R,3), normalized template coordinates (set by training)
-            self.register_buffer("region_anchors", torch.zeros(regions, 3))
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """(B,T,P,11) -> latent (B,T,latent)."""
@@ -78,7 +72,7 @@ class TochNet(nn.Module):
     def decode(self, z: torch.Tensor, geom: torch.Tensor, field: torch.Tensor | None = None,
                extra: torch.Tensor | None = None) -> torch.Tensor:
         """latent (B,T,L), geom (B,P,6), with input_skip the input field (B,T,P,5) (mask, corr 3,
-        dist x10), extra (B,T,P,in_channels-11) the input's channels after the 11 -> (B,T,P,5+R)."""
+        dist x10), extra (B,T,P,in_channels-11) the input's channels after the 11 -> (B,T,P,5)."""
         h = self.dec_gru(z)[0]                                              # (B,T,2H)
         b, t, p = z.shape[0], z.shape[1], geom.shape[1]
         parts = [h[:, :, None].expand(b, t, p, h.shape[-1]), geom[:, None].expand(b, t, p, 6)]
@@ -86,13 +80,12 @@ class TochNet(nn.Module):
             parts.append(field)
         if self.extra:
             parts.append(extra)
-        h = self.dec_points(torch.cat(parts, -1))
-        return self.head(h) if self.region_head is None else torch.cat([self.head(h), self.region_head(h)], -1)
+        return self.head(self.dec_points(torch.cat(parts, -1)))
 
     def forward(self, x: torch.Tensor, geom: torch.Tensor) -> torch.Tensor:
         out = self.decode(self.encode(x), geom, x[..., 3:8] if self.input_skip else None, x[..., 11:])
         if self.residual:   # x[..., 3] input mask, 4:7 input corr, 7 input dist x10
-            out = torch.cat([out[..., :1], out[..., 1:5] + x[..., 4:8] * x[..., 3:4], out[..., 5:]], -1)
+            out = torch.cat([out[..., :1], out[..., 1:] + x[..., 4:8] * x[..., 3:4]], -1)
         return out
 
 
@@ -100,23 +93,6 @@ def build(config: dict) -> TochNet:
     c = dict(config)
     c["enc_widths"], c["dec_widths"] = tuple(c["enc_widths"]), tuple(c["dec_widths"])
     return TochNet(**c)
-
-
-def region_labels(corr: torch.Tensor, anchors: torch.Tensor) -> torch.Tensor:
-    """The region of each correspondence: corr (...,3) and anchors (R,3), both normalized
-    template coordinates -> (...) int64, the index of the nearest anchor."""
-    flat = corr.reshape(-1, 3)
-    return torch.cdist(flat, anchors.to(flat.dtype)).argmin(-1).reshape(corr.shape[:-1])
-
-
-def region_loss(logits: torch.Tensor, target: torch.Tensor, anchors: torch.Tensor) -> torch.Tensor:
-    """Cross-entropy of the region logits (B,T,P,R) against the regions of the target field's
-    correspondences (target (B,T,P,5): mask, dist, corr 3), on the points of true contact
-    (mask 1) only; 0 when there is none."""
-    hit = target[..., 0] > 0.5
-    if not hit.any():
-        return logits.sum() * 0.0
-    return nn.functional.cross_entropy(logits[hit], region_labels(target[..., 2:][hit], anchors))
 
 
 def field_loss(out: torch.Tensor, target: torch.Tensor, pos_weight: float = 6.0, w_corr: float = 20.0,
