@@ -16,6 +16,7 @@ from model.size_benchmark import SizeBenchmarkParams
 from model.init_joints import InitJointsParams
 from model.training import DispTrainParams, InitTrainParams
 from pipeline.data.frames import FrameParams
+from pipeline.data.objects import ObjectsParams
 from pipeline.data.sensor_cache import CubeParams, SphereParams
 from pipeline.data.synth.mocap import MocapParams
 from pipeline.data.synth.obman_seqs import ObmanSeqParams
@@ -24,7 +25,6 @@ from pipeline.hand.open_hand.build import OpenHandParams
 from pipeline.parallel import ParallelParams
 from pipeline.params import dataclass_params, load_params
 from stages.evaluate import EvaluateParams
-from pipeline.data.objects import ObjectsParams
 
 ROOT = Path(__file__).resolve().parents[1]
 
