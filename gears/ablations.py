@@ -22,7 +22,7 @@ from typing import Callable, Sequence
 
 from tqdm import tqdm
 
-from model.ablations import ROWS, Ablation, row_key, row_record, row_settings
+from model.ablations import ROWS, Ablation, row_key, row_record, row_settings, scores_digest
 from pipeline.atomic import atomic_write_text
 from pipeline.errors import UserError
 
@@ -90,13 +90,22 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
     root = Path(root)
     rows = select_rows(names)
     base = pipeline_digest(root)
+    eval_json = root / "metrics/eval.json"
+    if not eval_json.is_file():
+        raise AblationError(f"{eval_json}: not found (run `make repro` first: the rows are compared with its results)")
+    base_scores = scores_digest(eval_json)
     records = root / RECORDS
     ran = []
     for row in tqdm(rows, desc="Table 3 rows", unit="row"):
         key = row_key(row, base)
         path = records / f"{row.name}.json"
-        if path.is_file() and json.loads(path.read_text()).get("key") == key:
+        record = json.loads(path.read_text()) if path.is_file() else None
+        if record is not None and record.get("key") == key:
             log.info("%s: recorded for this pipeline (%s), reused", row.name, path)
+            if record.get("base_scores") != base_scores:   # a record from before they carried it:
+                # the same key is the same evaluate lock entry, so the same metrics/eval.json
+                atomic_write_text(path, json.dumps({**record, "base_scores": base_scores}, sort_keys=True,
+                                                   indent=1) + "\n")
             continue
         name = f"table3-{row.name}-{key[:8]}"
         rev = experiment_rev(name, lambda c: runner(c, root))
@@ -112,6 +121,7 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
             log.info("%s: experiment %s already ran, reading it back", row.name, name)
         eval_scores = json.loads(runner(["git", "show", f"{rev}:metrics/eval.json"], root))
         segments = json.loads(runner(["git", "show", f"{rev}:reports/segment_scores.json"], root))
-        atomic_write_text(path, json.dumps(row_record(row, key, f"{name} ({rev[:12]})", eval_scores, segments),
+        atomic_write_text(path, json.dumps(row_record(row, key, f"{name} ({rev[:12]})", eval_scores, segments,
+                                                      base_scores),
                                            sort_keys=True, indent=1) + "\n")
     return ran

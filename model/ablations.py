@@ -55,12 +55,20 @@ def row_key(row: Ablation, base: str) -> str:
     return hashlib.sha256(json.dumps([row_settings(row), base], sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def row_record(row: Ablation, key: str, experiment: str, eval_scores: dict, segment_scores: dict) -> dict:
+def scores_digest(path: str | Path) -> str:
+    """md5 of a metrics/eval.json (as DVC records it in dvc.lock): which full model a row was
+    compared against."""
+    return hashlib.md5(Path(path).read_bytes()).hexdigest()
+
+
+def row_record(row: Ablation, key: str, experiment: str, eval_scores: dict, segment_scores: dict,
+               base_scores: str) -> dict:
     """The record ``make tables`` writes for a finished row: its identity, the experiment (DVC
-    name and git rev), the ``full`` variant's pooled metrics per split and its per-segment
-    sums (for the interval against the full model)."""
+    name and git rev), ``base_scores`` (:func:`scores_digest` of the metrics/eval.json of the
+    full model it is a change of), the ``full`` variant's pooled metrics per split and its
+    per-segment sums (for the interval against the full model)."""
     return {"name": row.name, "label": row.label, "overrides": dict(row.overrides), "key": key,
-            "experiment": experiment,
+            "experiment": experiment, "base_scores": base_scores,
             "metrics": {s: {k: v["full"][k] for k in TABLE_METRICS} for s, v in eval_scores.items()},
             "segments": {s: v["full"] for s, v in segment_scores.items()}}
 
@@ -70,10 +78,18 @@ def read_records(folder: str | Path) -> dict[str, dict]:
     return {p.stem: json.loads(p.read_text()) for p in sorted(Path(folder).glob("*.json"))}
 
 
-def table3(records: dict[str, dict], full_scores: dict, full_segments: dict, split: str) -> str:
-    """Markdown Table 3 on ``split``: the full model (this commit's metrics/eval.json and
-    reports/segment_scores.json) and every recorded row, ours / paper for MPJPE and C-IoU,
-    PD and IV ours, and each row minus full with its 95 % paired bootstrap interval."""
+def is_stale(record: dict, base_scores: str) -> bool:
+    """Whether ``record`` was made against another full model than the one whose
+    metrics/eval.json has digest ``base_scores`` (or before records carried one)."""
+    return record.get("base_scores") != base_scores
+
+
+def table3(records: dict[str, dict], full_scores: dict, full_segments: dict, split: str, base_scores: str) -> str:
+    """Markdown Table 3 on ``split``: the full model (this commit's metrics/eval.json, whose
+    :func:`scores_digest` is ``base_scores``, and reports/segment_scores.json) and every
+    recorded row, ours / paper for MPJPE and C-IoU, PD and IV ours, and each row minus full
+    with its 95 % paired bootstrap interval. A row recorded against another full model is
+    shown as stale, without numbers: its interval against this one would mean nothing."""
     head = ("| row | MPJPE (mm) ours / paper | C-IoU (%) ours / paper | PD (mm) | IV (cm³) | "
             "MPJPE − full [95 %] | C-IoU − full [95 %] |")
     lines = [head, "|---|---|---|---|---|---|---|"]
@@ -84,6 +100,10 @@ def table3(records: dict[str, dict], full_scores: dict, full_segments: dict, spl
         rec = records.get(row.name)
         if rec is None or split not in rec["metrics"]:
             lines.append(f"| {row.label} | not run | | | | | |")
+            continue
+        if is_stale(rec, base_scores):
+            lines.append(f"| {row.label} | stale: recorded against another full model (`make tables` re-runs it) "
+                         f"| | | | | |")
             continue
         m = rec["metrics"][split]
         d = paired_bootstrap(rec["segments"][split], full_segments[split]["full"])

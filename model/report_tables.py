@@ -91,10 +91,11 @@ def table2(size_scores: dict) -> str:
 
 
 def report(scores: dict, settings: dict[str, dict], final_split: str = "test", records: dict | None = None,
-           segments: dict | None = None, size_scores: dict | None = None) -> str:
+           segments: dict | None = None, size_scores: dict | None = None, base_scores: str = "") -> str:
     """The whole reports/tables.md: Table 1 and the ordering test on ``final_split`` (the
     paper's tables are on test) and on val (where every choice was made), Table 3 from the
-    ablation ``records`` against this run's full model (``segments``: reports/segment_scores.json),
+    ablation ``records`` against this run's full model (``segments``: reports/segment_scores.json;
+    ``base_scores``: :func:`model.ablations.scores_digest` of its metrics/eval.json),
     then the params behind each row (``settings``: method -> its params)."""
     parts = ["# The paper's comparison on the default benchmark",
              "",
@@ -124,7 +125,7 @@ def report(scores: dict, settings: dict[str, dict], final_split: str = "test", r
     else:
         for split in [final_split] + [s for s in sorted(scores) if s != final_split]:
             if split in scores and split in segments:
-                parts += [f"### Table 3 ({split})", "", table3(records, scores, segments, split), ""]
+                parts += [f"### Table 3 ({split})", "", table3(records, scores, segments, split, base_scores), ""]
         parts += ["Rows: " + "; ".join(f"{r['label']}: experiment {r['experiment']}" for r in records.values()), ""]
     parts += ["## Params behind each row", ""]
     for name, values in settings.items():

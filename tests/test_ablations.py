@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from gears.ablations import AblationError, pipeline_digest, run_ablations
-from model.ablations import ROWS, read_records, row_key, table3
+from model.ablations import ROWS, read_records, row_key, scores_digest, table3
 from model.report_tables import ordering, report, table1, table_plot
 from model.scoring import METRIC_KEYS, paired_bootstrap
 
@@ -73,6 +73,8 @@ def test_table_plot_writes_a_png(tmp_path):
 def _repo(tmp_path: Path) -> Path:
     (tmp_path / "dvc.lock").write_text(yaml.safe_dump({"schema": "2.0", "stages": {"evaluate": {"cmd": "x",
                                                                                            "deps": [{"md5": "1"}]}}}))
+    (tmp_path / "metrics").mkdir()
+    (tmp_path / "metrics/eval.json").write_text('{"val": {"full": {"mpjpe_mm": 10.67}}}\n')
     return tmp_path
 
 
@@ -120,15 +122,38 @@ def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_chan
     # an experiment that finished but whose record was lost is read back, not run again
     (root / "reports/ablations/r0.json").unlink()
     assert run_ablations(root, ["r0"], runner=dvc) == [] and (root / "reports/ablations/r0.json").is_file()
-    # another upstream pipeline: the rows run again
+    # another upstream pipeline (and so another full model): the rows run again
     (root / "dvc.lock").write_text(yaml.safe_dump({"stages": {"evaluate": {"cmd": "x", "deps": [{"md5": "2"}]}}}))
+    (root / "metrics/eval.json").write_text('{"val": {"full": {"mpjpe_mm": 10.5}}}\n')
     assert run_ablations(root, ["r0"], runner=dvc) == ["r0"]
-    # the table: each row 1 mm worse than full on every frame -> +1.00 [+1.00, +1.00]
+    # the table: each row 1 mm worse than full on every frame -> +1.00 [+1.00, +1.00]; the row
+    # not re-run since the change is shown stale, without numbers
     full_scores = {"val": {"full": {k: 10.67 for k in METRIC_KEYS}}}
-    text = table3(read_records(root / "reports/ablations"), full_scores, {"val": {"full": base["val"]}}, "val")
+    records = read_records(root / "reports/ablations")
+    assert records["r0"]["base_scores"] == scores_digest(root / "metrics/eval.json") != records["no_attention"][
+        "base_scores"]
+    text = table3(records, full_scores, {"val": {"full": base["val"]}}, "val", scores_digest(root / "metrics/eval.json"))
     r0 = next(line for line in text.splitlines() if line.startswith("| r = 0"))
     assert "+1.00 [+1.00, +1.00]" in r0 and "| 11.00 / 9.34 |" in r0
-    assert "| w/o attention |" in text and "| r = 1 cm | not run |" in text
+    assert "| w/o attention | stale: recorded against another full model" in text
+    assert "| r = 1 cm | not run |" in text
+
+
+def test_a_record_made_before_records_named_their_full_model_gets_its_digest_when_reused(tmp_path):
+    root = _repo(tmp_path)
+    dvc = FakeDvc({"val": _sums({"a": np.full(10, 10.0)})})
+    run_ablations(root, ["r0"], runner=dvc)
+    path = root / "reports/ablations/r0.json"
+    old = {k: v for k, v in json.loads(path.read_text()).items() if k != "base_scores"}
+    path.write_text(json.dumps(old))
+    full = {"val": {"full": {k: 10.0 for k in METRIC_KEYS}}}
+    segments = {"val": {"full": dvc.base["val"]}}
+    assert "stale" in table3(read_records(path.parent), full, segments, "val", scores_digest(root / "metrics/eval.json"))
+    dvc.commands.clear()
+    assert run_ablations(root, ["r0"], runner=dvc) == [] and not [c for c in dvc.commands if c[:2] == ["dvc", "exp"]]
+    assert json.loads(path.read_text()) == {**old, "base_scores": scores_digest(root / "metrics/eval.json")}
+    assert "stale" not in table3(read_records(path.parent), full, segments, "val",
+                                 scores_digest(root / "metrics/eval.json"))
 
 
 def test_make_tables_refuses_unknown_rows_and_a_repository_without_results(tmp_path):
@@ -136,6 +161,9 @@ def test_make_tables_refuses_unknown_rows_and_a_repository_without_results(tmp_p
         run_ablations(_repo(tmp_path), ["r9"], runner=FakeDvc({}))
     with pytest.raises(AblationError, match="no evaluate stage recorded"):
         run_ablations(tmp_path / "empty", None, runner=FakeDvc({}))
+    (tmp_path / "metrics/eval.json").unlink()
+    with pytest.raises(AblationError, match="eval.json: not found"):
+        run_ablations(tmp_path, None, runner=FakeDvc({}))
 
 
 def test_table2_has_a_row_per_group_and_method_and_skips_the_runs_records():

@@ -120,7 +120,7 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         repo.reproduce("tables")
         row = next(line for line in (repo_copy / "reports/tables.md").read_text().splitlines()
                    if line.startswith("| iterative refinement"))
-        assert "not run" not in row and row.count("[") == 2, row
+        assert "not run" not in row and "stale" not in row and row.count("[") == 2, row
         assert repo.status() == {"data_sources": ["always changed"]}
         # editing a code file makes exactly the stages that import it stale (deps follow the code)
         for rel in ("pipeline/geometry/object_field.py", "model/fit_mano.py", "pipeline/data/splits.py"):
