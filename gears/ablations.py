@@ -5,8 +5,9 @@ sphere sensor and the displacement network), then ``dvc repro tables`` puts the 
 reports/tables.md.
 
 Each finished row leaves ``reports/ablations/<row>.json`` (:func:`model.ablations.row_record`),
-keyed by its overrides and a digest of the pipeline behind this commit's full model (the
-``evaluate`` stage's dvc.lock entry: the md5 of every input and param up to the scores): a run
+keyed by its overrides and a digest of the pipeline behind this commit's full model
+(:func:`pipeline_digest`: the ``evaluate`` stage's dvc.lock entry, the md5 of every input and
+param up to the scores, less what only the Table 1 baselines' scores come from): a run
 stopped at any point resumes with the rows not yet recorded, and an experiment that finished
 but was not yet recorded is read back instead of run again.
 """
@@ -22,7 +23,7 @@ from typing import Callable, Sequence
 
 from tqdm import tqdm
 
-from model.ablations import ROWS, Ablation, row_key, row_record, row_settings, scores_digest
+from model.ablations import ROW_SETTINGS, ROWS, Ablation, row_key, row_record, full_model_digest, row_settings
 from pipeline.atomic import atomic_write_text
 from pipeline.errors import UserError
 
@@ -44,10 +45,16 @@ def run_command(cmd: Sequence[str], cwd: Path) -> str:
     return proc.stdout
 
 
+BASELINE_INPUTS = "data/baseline_fits/"
+ROW_SET_PARAMS = tuple(k.split(".", 1)[1] for k, _ in ROW_SETTINGS)   # evaluate params every row sets itself
+
+
 def pipeline_digest(root: Path) -> str:
-    """sha256 of the ``evaluate`` stage's dvc.lock entry (the md5 of everything its scores
-    came from): the pipeline every row is a change of. Not of the whole dvc.lock, which the
-    report's own stages change."""
+    """sha256 of the ``evaluate`` stage's dvc.lock inputs (the md5 of every dep and param its
+    scores came from): the pipeline every row is a change of. Left out: its outputs (a
+    function of the inputs), the baselines' fits and the evaluate params each row sets itself
+    (:data:`model.ablations.ROW_SETTINGS`), none of which the full model's scores depend on;
+    and the rest of dvc.lock, which the report's own stages change."""
     import yaml
 
     path = root / "dvc.lock"
@@ -56,7 +63,13 @@ def pipeline_digest(root: Path) -> str:
     if entry is None:
         raise AblationError(f"{path}: no evaluate stage recorded (run `make repro` first: the rows are compared "
                             f"with its results)")
-    return hashlib.sha256(json.dumps(entry, sort_keys=True).encode()).hexdigest()
+    deps = [d for d in entry.get("deps", []) if not str(d.get("path", "")).startswith(BASELINE_INPUTS)]
+    params = {file: {name: ({k: v for k, v in value.items() if k not in ROW_SET_PARAMS}
+                            if name == "evaluate" and isinstance(value, dict) else value)
+                     for name, value in section.items()}
+              for file, section in (entry.get("params") or {}).items()}
+    return hashlib.sha256(json.dumps({"cmd": entry.get("cmd"), "deps": deps, "params": params},
+                                     sort_keys=True).encode()).hexdigest()
 
 
 def param_value(value: object) -> str:
@@ -90,10 +103,11 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
     root = Path(root)
     rows = select_rows(names)
     base = pipeline_digest(root)
-    eval_json = root / "metrics/eval.json"
-    if not eval_json.is_file():
-        raise AblationError(f"{eval_json}: not found (run `make repro` first: the rows are compared with its results)")
-    base_scores = scores_digest(eval_json)
+    segment_scores = root / "reports/segment_scores.json"
+    if not segment_scores.is_file():
+        raise AblationError(f"{segment_scores}: not found (run `make repro` first: the rows are compared with its "
+                            f"results)")
+    base_scores = full_model_digest(json.loads(segment_scores.read_text()))
     records = root / RECORDS
     ran = []
     for row in tqdm(rows, desc="Table 3 rows", unit="row"):
@@ -103,7 +117,7 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
         if record is not None and record.get("key") == key:
             log.info("%s: recorded for this pipeline (%s), reused", row.name, path)
             if record.get("base_scores") != base_scores:   # a record from before they carried it:
-                # the same key is the same evaluate lock entry, so the same metrics/eval.json
+                # the same key is the same pipeline, so the same full model
                 atomic_write_text(path, json.dumps({**record, "base_scores": base_scores}, sort_keys=True,
                                                    indent=1) + "\n")
             continue

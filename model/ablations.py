@@ -55,17 +55,19 @@ def row_key(row: Ablation, base: str) -> str:
     return hashlib.sha256(json.dumps([row_settings(row), base], sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
-def scores_digest(path: str | Path) -> str:
-    """md5 of a metrics/eval.json (as DVC records it in dvc.lock): which full model a row was
-    compared against."""
-    return hashlib.md5(Path(path).read_bytes()).hexdigest()
+def full_model_digest(segment_scores: dict) -> str:
+    """sha256 of the full model's per-segment sums in reports/segment_scores.json (split ->
+    variant -> segment -> sums): the scores a row's interval is taken against. The Table 1
+    methods' scores are not part of it, so a change of a baseline leaves the rows current."""
+    full = {split: v["full"] for split, v in segment_scores.items() if "full" in v}
+    return hashlib.sha256(json.dumps(full, sort_keys=True).encode()).hexdigest()
 
 
 def row_record(row: Ablation, key: str, experiment: str, eval_scores: dict, segment_scores: dict,
                base_scores: str) -> dict:
     """The record ``make tables`` writes for a finished row: its identity, the experiment (DVC
-    name and git rev), ``base_scores`` (:func:`scores_digest` of the metrics/eval.json of the
-    full model it is a change of), the ``full`` variant's pooled metrics per split and its
+    name and git rev), ``base_scores`` (:func:`full_model_digest` of the full model it is a
+    change of), the ``full`` variant's pooled metrics per split and its
     per-segment sums (for the interval against the full model)."""
     return {"name": row.name, "label": row.label, "overrides": dict(row.overrides), "key": key,
             "experiment": experiment, "base_scores": base_scores,
@@ -80,13 +82,13 @@ def read_records(folder: str | Path) -> dict[str, dict]:
 
 def is_stale(record: dict, base_scores: str) -> bool:
     """Whether ``record`` was made against another full model than the one whose
-    metrics/eval.json has digest ``base_scores`` (or before records carried one)."""
+    :func:`full_model_digest` is ``base_scores`` (or before records carried one)."""
     return record.get("base_scores") != base_scores
 
 
 def table3(records: dict[str, dict], full_scores: dict, full_segments: dict, split: str, base_scores: str) -> str:
-    """Markdown Table 3 on ``split``: the full model (this commit's metrics/eval.json, whose
-    :func:`scores_digest` is ``base_scores``, and reports/segment_scores.json) and every
+    """Markdown Table 3 on ``split``: the full model (this commit's metrics/eval.json and
+    reports/segment_scores.json, whose :func:`full_model_digest` is ``base_scores``) and every
     recorded row, ours / paper for MPJPE and C-IoU, PD and IV ours, and each row minus full
     with its 95 % paired bootstrap interval. A row recorded against another full model is
     shown as stale, without numbers: its interval against this one would mean nothing."""

@@ -95,7 +95,7 @@ def report(scores: dict, settings: dict[str, dict], final_split: str = "test", r
     """The whole reports/tables.md: Table 1 and the ordering test on ``final_split`` (the
     paper's tables are on test) and on val (where every choice was made), Table 3 from the
     ablation ``records`` against this run's full model (``segments``: reports/segment_scores.json;
-    ``base_scores``: :func:`model.ablations.scores_digest` of its metrics/eval.json),
+    ``base_scores``: its :func:`model.ablations.full_model_digest`),
     then the params behind each row (``settings``: method -> its params)."""
     parts = ["# The paper's comparison on the default benchmark",
              "",

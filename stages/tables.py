@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from model.ablations import read_records, scores_digest
+from model.ablations import full_model_digest, read_records
 from model.baselines.common import METHODS
 from model.report_tables import report, table_plot
 from pipeline.atomic import atomic_dir, atomic_write_text
@@ -42,7 +42,7 @@ def run(params: dict, timings: dict) -> None:
                 **{m: {**params.get("baseline_features", {}).get(m, {}), **params.get("baselines", {}).get(m, {})}
                    for m in METHODS}}
     atomic_write_text(REPORT, report(scores, settings, records=records, segments=segments,
-                                     size_scores=size_scores, base_scores=scores_digest(EVAL)))
+                                     size_scores=size_scores, base_scores=full_model_digest(segments) if segments else ""))
     with atomic_dir(PLOTS) as tmp:
         for split, s in scores.items():
             table_plot(s, tmp / f"table1_{split}.png", f"Table 1 on the {split} objects (bars: 95 % interval of the "

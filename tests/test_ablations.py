@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from gears.ablations import AblationError, pipeline_digest, run_ablations
-from model.ablations import ROWS, read_records, row_key, scores_digest, table3
+from model.ablations import ROWS, full_model_digest, read_records, row_key, table3
 from model.report_tables import ordering, report, table1, table_plot
 from model.scoring import METRIC_KEYS, paired_bootstrap
 
@@ -70,11 +70,21 @@ def test_table_plot_writes_a_png(tmp_path):
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG" and not list(tmp_path.glob("*.tmp*"))
 
 
-def _repo(tmp_path: Path) -> Path:
-    (tmp_path / "dvc.lock").write_text(yaml.safe_dump({"schema": "2.0", "stages": {"evaluate": {"cmd": "x",
-                                                                                           "deps": [{"md5": "1"}]}}}))
-    (tmp_path / "metrics").mkdir()
-    (tmp_path / "metrics/eval.json").write_text('{"val": {"full": {"mpjpe_mm": 10.67}}}\n')
+def _lock(root: Path, fits_md5: str = "1", baseline_md5: str = "7", methods: tuple = ("toch",)) -> None:
+    entry = {"cmd": "python -m stages.evaluate",
+             "deps": [{"path": "data/fits", "md5": fits_md5}, {"path": "data/baseline_fits/toch", "md5": baseline_md5}],
+             "params": {"params.yaml": {"evaluate": {"iv_pitch": 0.005, "methods": list(methods),
+                                                     "video_splits": ["test"]}}},
+             "outs": [{"path": "metrics/eval.json", "md5": baseline_md5 + fits_md5}]}
+    (root / "dvc.lock").write_text(yaml.safe_dump({"schema": "2.0", "stages": {"evaluate": entry}}))
+
+
+def _repo(tmp_path: Path, segments: dict | None = None) -> Path:
+    """A repository with an evaluate stage in dvc.lock and the full model's segment sums."""
+    _lock(tmp_path)
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports/segment_scores.json").write_text(json.dumps({s: {"full": v} for s, v in
+                                                                     (segments or {"val": {}}).items()}))
     return tmp_path
 
 
@@ -104,8 +114,8 @@ class FakeDvc:
 
 
 def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_change(tmp_path):
-    root = _repo(tmp_path)
     base = {"val": _sums({"a": np.full(10, 10.0), "b": np.full(5, 12.0)})}
+    root = _repo(tmp_path, base)
     dvc = FakeDvc(base)
     assert run_ablations(root, ["r0", "no_attention"], runner=dvc) == ["r0", "no_attention"]
     runs = [c for c in dvc.commands if c[:3] == ["dvc", "exp", "run"]]
@@ -122,17 +132,22 @@ def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_chan
     # an experiment that finished but whose record was lost is read back, not run again
     (root / "reports/ablations/r0.json").unlink()
     assert run_ablations(root, ["r0"], runner=dvc) == [] and (root / "reports/ablations/r0.json").is_file()
+    # a baseline changed, or the Table 1 methods: the rows stay current
+    _lock(root, baseline_md5="8", methods=())
+    assert run_ablations(root, ["r0", "no_attention"], runner=dvc) == []
     # another upstream pipeline (and so another full model): the rows run again
-    (root / "dvc.lock").write_text(yaml.safe_dump({"stages": {"evaluate": {"cmd": "x", "deps": [{"md5": "2"}]}}}))
-    (root / "metrics/eval.json").write_text('{"val": {"full": {"mpjpe_mm": 10.5}}}\n')
+    _lock(root, fits_md5="2")
+    base = {"val": _sums({"a": np.full(10, 10.0), "b": np.full(5, 13.0)})}
+    (root / "reports/segment_scores.json").write_text(json.dumps({"val": {"full": base["val"]}}))
+    dvc.base = base
     assert run_ablations(root, ["r0"], runner=dvc) == ["r0"]
     # the table: each row 1 mm worse than full on every frame -> +1.00 [+1.00, +1.00]; the row
     # not re-run since the change is shown stale, without numbers
-    full_scores = {"val": {"full": {k: 10.67 for k in METRIC_KEYS}}}
+    full_scores = {"val": {"full": {k: 11.0 for k in METRIC_KEYS}}}
     records = read_records(root / "reports/ablations")
-    assert records["r0"]["base_scores"] == scores_digest(root / "metrics/eval.json") != records["no_attention"][
-        "base_scores"]
-    text = table3(records, full_scores, {"val": {"full": base["val"]}}, "val", scores_digest(root / "metrics/eval.json"))
+    now = full_model_digest({"val": {"full": base["val"]}})
+    assert records["r0"]["base_scores"] == now != records["no_attention"]["base_scores"]
+    text = table3(records, full_scores, {"val": {"full": base["val"]}}, "val", now)
     r0 = next(line for line in text.splitlines() if line.startswith("| r = 0"))
     assert "+1.00 [+1.00, +1.00]" in r0 and "| 11.00 / 9.34 |" in r0
     assert "| w/o attention | stale: recorded against another full model" in text
@@ -140,20 +155,19 @@ def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_chan
 
 
 def test_a_record_made_before_records_named_their_full_model_gets_its_digest_when_reused(tmp_path):
-    root = _repo(tmp_path)
     dvc = FakeDvc({"val": _sums({"a": np.full(10, 10.0)})})
+    root = _repo(tmp_path, dvc.base)
     run_ablations(root, ["r0"], runner=dvc)
     path = root / "reports/ablations/r0.json"
     old = {k: v for k, v in json.loads(path.read_text()).items() if k != "base_scores"}
     path.write_text(json.dumps(old))
     full = {"val": {"full": {k: 10.0 for k in METRIC_KEYS}}}
     segments = {"val": {"full": dvc.base["val"]}}
-    assert "stale" in table3(read_records(path.parent), full, segments, "val", scores_digest(root / "metrics/eval.json"))
+    assert "stale" in table3(read_records(path.parent), full, segments, "val", full_model_digest(segments))
     dvc.commands.clear()
     assert run_ablations(root, ["r0"], runner=dvc) == [] and not [c for c in dvc.commands if c[:2] == ["dvc", "exp"]]
-    assert json.loads(path.read_text()) == {**old, "base_scores": scores_digest(root / "metrics/eval.json")}
-    assert "stale" not in table3(read_records(path.parent), full, segments, "val",
-                                 scores_digest(root / "metrics/eval.json"))
+    assert json.loads(path.read_text()) == {**old, "base_scores": full_model_digest(segments)}
+    assert "stale" not in table3(read_records(path.parent), full, segments, "val", full_model_digest(segments))
 
 
 def test_make_tables_refuses_unknown_rows_and_a_repository_without_results(tmp_path):
@@ -161,8 +175,8 @@ def test_make_tables_refuses_unknown_rows_and_a_repository_without_results(tmp_p
         run_ablations(_repo(tmp_path), ["r9"], runner=FakeDvc({}))
     with pytest.raises(AblationError, match="no evaluate stage recorded"):
         run_ablations(tmp_path / "empty", None, runner=FakeDvc({}))
-    (tmp_path / "metrics/eval.json").unlink()
-    with pytest.raises(AblationError, match="eval.json: not found"):
+    (tmp_path / "reports/segment_scores.json").unlink()
+    with pytest.raises(AblationError, match="segment_scores.json: not found"):
         run_ablations(tmp_path, None, runner=FakeDvc({}))
 
 
@@ -180,3 +194,12 @@ def test_the_report_says_when_table3_was_not_run():
     text = report(s, {"full": {"epochs": 8}}, records={}, segments=None)
     assert text.index("## Table 1 (test") < text.index("## Table 1 (val")
     assert "Not run yet: `make tables`" in text and '**GEARS**: `{"epochs": 8}`' in text
+
+
+def test_the_full_model_digest_reads_only_the_full_model_s_segments():
+    full = _sums({"a": np.full(4, 10.0)})
+    other = _sums({"a": np.full(4, 12.0)})
+    digest = full_model_digest({"val": {"full": full}})
+    assert full_model_digest({"val": {"full": full, "toch": other, "init_only": other}}) == digest
+    assert full_model_digest({"val": {"full": other}}) != digest
+    assert full_model_digest({"val": {"full": full}, "test": {"full": full}}) != digest
