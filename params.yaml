@@ -122,6 +122,7 @@ init_joints:
   chunk_frames: 512
   threads: 2
   device: auto             # the initializer's passes (and the kfold trainings: train_init.device)
+  error_scale: 1.0         # diagnosis only (issue 16's ceiling): store truth + this fraction of each error; 1 = as is
 
 train_disp:
   enabled: true            # false: no displacement network (Table 3: w/o displacement)

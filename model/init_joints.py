@@ -38,7 +38,9 @@ TRAIN_MODES = ("noise", "kfold", "none")
 @dataclass(frozen=True)
 class InitJointsParams:
     """params.yaml ``init_joints``: train_mode (noise | kfold | none), folds (kfold), seed
-    (noise), chunk_frames (frames per forward pass), threads (torch), device (auto | cpu | cuda)."""
+    (noise), chunk_frames (frames per forward pass), threads (torch), device (auto | cpu | cuda),
+    error_scale (a diagnosis, issue 16's ceiling: every split's stored joints are the truth plus
+    this fraction of their error, :func:`scale_error`; 1 = the initializer's joints)."""
 
     train_mode: str = "kfold"
     folds: int = 2
@@ -46,9 +48,12 @@ class InitJointsParams:
     chunk_frames: int = 512
     threads: int = 2
     device: str = "auto"
+    error_scale: float = 1.0
 
     def __post_init__(self) -> None:
         check_device(self.device, "init_joints")
+        if not 0.0 <= self.error_scale <= 1.0:
+            raise ValueError(f"init_joints.error_scale must be in [0, 1], got {self.error_scale}")
         if self.train_mode not in TRAIN_MODES:
             raise ValueError(f"init_joints.train_mode must be one of {', '.join(TRAIN_MODES)}, got {self.train_mode!r}")
         if self.train_mode == "kfold" and self.folds < 2:
@@ -158,6 +163,12 @@ def write_init_joints(frames_dir: str | Path, out_dir: str | Path, dataset: Wind
             raise ValueError(f"{file}: the dataset lacks some of its segments; write every segment of a file")
         rows += write_row_groups(Path(out_dir) / file, tables, "init_joints", params)
     return rows
+
+
+def scale_error(pred: np.ndarray, gt: np.ndarray, scale: float) -> np.ndarray:
+    """``gt + scale * (pred - gt)``: joints (T,21,3) whose error has the initializer's very
+    shape (direction, joint, time course) at ``scale`` times its size, float32 (metres)."""
+    return (gt.astype(np.float64) + scale * (pred.astype(np.float64) - gt)).astype(np.float32)
 
 
 def add_noise(joints: dict[str, np.ndarray], noise: NoiseModel, seed: int) -> dict[str, np.ndarray]:

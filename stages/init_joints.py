@@ -5,7 +5,8 @@ with the frames / cube caches) over every segment of every split (params ``init_
 split's joints made test-like by ``train_mode``, see :mod:`model.init_joints`; ``kfold``
 also reads ``train_init`` to train its fold models) and writes the partitioned Parquet cache
 plus metrics/init_joints.json (MPJPE of the stored joints per split, the train split's
-plain error, the noise's size).
+plain error, the noise's size). ``error_scale`` below 1 (issue 16's ceiling diagnosis)
+stores, for every split, the truth plus that fraction of each stored joint's error.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from tqdm import tqdm
 from model.dataset import WindowDataset
 from model.device import resolve_device
 from model.init_joints import (InitJointsParams, add_noise, calibrate_noise, ground_truth, kfold_groups, mpjpe_mm,
-                               predict_segment, write_init_joints)
+                               predict_segment, scale_error, write_init_joints)
 from model.model_inputs import check_cube_cache, check_params, sensor_settings
 from model.model_io import load_model
 from model.training import InitTrainParams, train_init_net, train_objects
@@ -77,8 +78,12 @@ def run(params: dict, timings: dict) -> dict:
             torch.set_num_threads(cfg.threads)
             for i in np.flatnonzero((seqs["split"] == "train") & seqs["object"].isin(group)):
                 stored[names[i]] = predict_segment(fold_model, ds, int(i), cfg.chunk_frames)
-    rows = write_init_joints(FRAMES_DIR, OUT_DIR, ds, stored,
-                             {"train_mode": cfg.train_mode, "folds": cfg.folds, "seed": cfg.seed})
+    recorded = {"train_mode": cfg.train_mode, "folds": cfg.folds, "seed": cfg.seed}
+    if cfg.error_scale != 1.0:   # the ceiling diagnosis; the default's files stay as they were
+        log.info("error_scale %g: storing the truth plus that fraction of every error", cfg.error_scale)
+        stored = {n: scale_error(stored[n], gt[n], cfg.error_scale) for n in names}
+        recorded["error_scale"] = summary["error_scale"] = cfg.error_scale
+    rows = write_init_joints(FRAMES_DIR, OUT_DIR, ds, stored, recorded)
     summary["mpjpe_mm"] = {}
     for split in splits:
         sel = [n for n, s in zip(names, seqs["split"]) if s == split]

@@ -17,8 +17,8 @@ import yaml
 
 from model.dataset import WindowDataset
 from model.disp_net import template_joints
-from model.init_joints import (NoiseModel, add_noise, ar1_noise, calibrate_noise, ground_truth, kfold_groups,
-                               predict_segment, residual_moments)
+from model.init_joints import (InitJointsParams, NoiseModel, add_noise, ar1_noise, calibrate_noise, ground_truth,
+                               kfold_groups, predict_segment, residual_moments, scale_error)
 from model.model_inputs import TRAJECTORY_FEATURE, CubeInputs, file_sha256
 from model.model_io import load_model
 from model.training import DispTrainParams, InitTrainParams, train_disp_net, train_init_net
@@ -254,6 +254,34 @@ def test_train_modes_none_and_kfold(mode, tmp_path, tiny_caches, open_hand_path,
                 assert np.abs(stored[name] - plain[name]).max() > 1e-4
     val = ds.sequences["sequence"][np.flatnonzero(ds.sequences["split"] == "val")[0]]
     np.testing.assert_array_equal(stored[val], plain[val])
+
+
+def test_error_scale_stores_the_truth_plus_that_fraction_of_every_split_s_error(tmp_path, tiny_caches,
+                                                                                open_hand_path, monkeypatch):
+    _project(tmp_path, tiny_caches, open_hand_path, init_joints={"train_mode": "none", "error_scale": 0.25})
+    monkeypatch.chdir(tmp_path)
+    _run("train_init")
+    _run("init_joints")
+    stored = _stored_joints(tmp_path / "data/init_joints", tmp_path / "data/frames")
+    ds, plain = _plain_predictions(tmp_path)
+    assert set(ds.sequences["split"]) >= {"train", "val"}
+    for i, name in enumerate(ds.sequences["sequence"]):
+        gt = ground_truth(ds, i)
+        np.testing.assert_allclose(stored[name] - gt, 0.25 * (plain[name] - gt), atol=1e-6)
+    summary = json.loads((tmp_path / "metrics/init_joints.json").read_text())
+    assert summary["error_scale"] == 0.25
+
+
+def test_scale_error_interpolates_between_the_truth_and_the_prediction():
+    rng = np.random.default_rng(0)
+    gt, pred = rng.normal(size=(2, 7, 21, 3)).astype(np.float32)
+    np.testing.assert_allclose(scale_error(pred, gt, 0.0), gt, atol=1e-7)
+    np.testing.assert_allclose(scale_error(pred, gt, 1.0), pred, atol=1e-6)
+    half = scale_error(pred, gt, 0.5)
+    np.testing.assert_allclose(np.linalg.norm(half - gt, axis=-1), 0.5 * np.linalg.norm(pred - gt, axis=-1), atol=1e-6)
+    assert half.dtype == np.float32
+    with pytest.raises(ValueError, match="init_joints.error_scale must be in"):
+        dataclass_params(InitJointsParams, {"error_scale": 1.5}, "init_joints")
 
 
 def test_init_joints_refuses_a_model_trained_on_other_cube_points(trained, tmp_path, monkeypatch, capsys):
