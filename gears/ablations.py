@@ -23,8 +23,8 @@ from typing import Callable, Sequence
 
 from tqdm import tqdm
 
-from model.ablations import ROW_SETTINGS, ROWS, Ablation, row_key, row_record, full_model_digest, row_settings
-from pipeline.atomic import atomic_write_text
+from model.ablations import (ROW_SETTINGS, ROWS, Ablation, full_model_digest, row_key, row_record, row_settings,
+                             write_record)
 from pipeline.errors import UserError
 
 log = logging.getLogger("gears.ablations")
@@ -64,10 +64,10 @@ def pipeline_digest(root: Path) -> str:
         raise AblationError(f"{path}: no evaluate stage recorded (run `make repro` first: the rows are compared "
                             f"with its results)")
     deps = [d for d in entry.get("deps", []) if not str(d.get("path", "")).startswith(BASELINE_INPUTS)]
-    params = {file: {name: ({k: v for k, v in value.items() if k not in ROW_SET_PARAMS}
-                            if name == "evaluate" and isinstance(value, dict) else value)
-                     for name, value in section.items()}
-              for file, section in (entry.get("params") or {}).items()}
+    params = {file: dict(section) for file, section in (entry.get("params") or {}).items()}
+    for section in params.values():
+        if isinstance(section.get("evaluate"), dict):
+            section["evaluate"] = {k: v for k, v in section["evaluate"].items() if k not in ROW_SET_PARAMS}
     return hashlib.sha256(json.dumps({"cmd": entry.get("cmd"), "deps": deps, "params": params},
                                      sort_keys=True).encode()).hexdigest()
 
@@ -118,8 +118,7 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
             log.info("%s: recorded for this pipeline (%s), reused", row.name, path)
             if record.get("base_scores") != base_scores:   # a record from before they carried it:
                 # the same key is the same pipeline, so the same full model
-                atomic_write_text(path, json.dumps({**record, "base_scores": base_scores}, sort_keys=True,
-                                                   indent=1) + "\n")
+                write_record(path, {**record, "base_scores": base_scores})
             continue
         name = f"table3-{row.name}-{key[:8]}"
         rev = experiment_rev(name, lambda c: runner(c, root))
@@ -135,7 +134,5 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
             log.info("%s: experiment %s already ran, reading it back", row.name, name)
         eval_scores = json.loads(runner(["git", "show", f"{rev}:metrics/eval.json"], root))
         segments = json.loads(runner(["git", "show", f"{rev}:reports/segment_scores.json"], root))
-        atomic_write_text(path, json.dumps(row_record(row, key, f"{name} ({rev[:12]})", eval_scores, segments,
-                                                      base_scores),
-                                           sort_keys=True, indent=1) + "\n")
+        write_record(path, row_record(row, key, f"{name} ({rev[:12]})", eval_scores, segments, base_scores))
     return ran

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from model.scoring import paired_bootstrap
+from pipeline.atomic import atomic_write_text
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,11 @@ def row_record(row: Ablation, key: str, experiment: str, eval_scores: dict, segm
             "experiment": experiment, "base_scores": base_scores,
             "metrics": {s: {k: v["full"][k] for k in TABLE_METRICS} for s, v in eval_scores.items()},
             "segments": {s: v["full"] for s, v in segment_scores.items()}}
+
+
+def write_record(path: str | Path, record: dict) -> None:
+    """Write one row's record (atomically; the layout :func:`read_records` reads)."""
+    atomic_write_text(Path(path), json.dumps(record, sort_keys=True, indent=1) + "\n")
 
 
 def read_records(folder: str | Path) -> dict[str, dict]:
