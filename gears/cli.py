@@ -248,7 +248,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
 def cmd_diagnose(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from gears.diagnose import breakdown_table, split_breakdown
+    from gears.diagnose import breakdown_table, distance_table, split_breakdown
     from pipeline.hand.model_file import read_hand_model
 
     predictions = Path(args.predictions_dir) / f"{args.split}.parquet"
@@ -259,6 +259,8 @@ def cmd_diagnose(args: argparse.Namespace) -> int:
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         print(f"{args.split}: the networks' joint error (mm, before the MANO fit) by phase and joint group")
         print(breakdown_table(rows).to_string())
+        print("\nby the true joint's distance to the surface (every predicted joint of every frame)")
+        print(distance_table(rows).to_string())
     if args.csv:
         with atomic_path(args.csv) as tmp:
             rows.to_csv(tmp, index=False)
@@ -306,6 +308,24 @@ def cmd_ablations(args: argparse.Namespace) -> int:
     ran = run_ablations(".", args.rows)
     print(f"ran {len(ran)} row(s){': ' + ', '.join(ran) if ran else ''}; records in reports/ablations/ "
           f"(then `dvc repro tables` writes Table 3 into reports/tables.md)")
+    return 0
+
+
+def cmd_curve(args: argparse.Namespace) -> int:
+    from gears.curves import parse_settings, run_curve
+
+    for path in (Path(args.frames_dir) / "sequences.parquet", Path(args.sphere_dir)):
+        if not path.exists():
+            raise UserError(f"{path}: not found (run `make repro` first: the curves train on its caches)")
+    params, source = _read_params(args.params)
+    if not source:
+        raise UserError("gears curve: no params.yaml here (run it in the project root or give --params)")
+    rec = run_curve(args.name, parse_settings(args.set), args.subset, args.out, params, frames_dir=args.frames_dir,
+                    cube_dir=args.cube_dir, sphere_dir=args.sphere_dir, overwrite=args.overwrite)
+    val = rec["val"]
+    print(f"{args.name}: {rec['seconds']} s, {len(rec['val_loss'])} epochs, best epoch {rec['best_epoch']}; val windows "
+          f"{val['init_mpjpe_mm']:.2f} -> {val['refined_mpjpe_mm']:.2f} mm -> {Path(args.out) / (args.name + '.json')}, "
+          f"{Path(args.out) / 'curves.png'}")
     return 0
 
 
@@ -429,6 +449,21 @@ def build_parser() -> argparse.ArgumentParser:
     ab.add_argument("--rows", nargs="+", default=None, help="rows to run (default: all; see --list)")
     ab.add_argument("--list", action="store_true", help="print the rows and their params overrides")
     ab.set_defaults(func=cmd_ablations)
+    cv = sub.add_parser("curve", help="one learning-curve point of the displacement network: train_disp with "
+                                      "some settings changed and/or half the training data, scored on val")
+    cv.add_argument("name", help="the point's name (OUT/NAME.json)")
+    cv.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a train_disp setting to change (repeatable), e.g. --set epochs=24 --set t0=24")
+    cv.add_argument("--subset", choices=("all", "half_records", "half_objects"), default="all",
+                    help="training data: all, every other recording of each object, or every other object")
+    cv.add_argument("--out", default="reports/curves", help="folder of the results and curves.png")
+    cv.add_argument("--params", help="params.yaml (default: ./params.yaml)")
+    cv.add_argument("--overwrite", action="store_true", help="replace an earlier OUT/NAME.json")
+    cv.add_argument("--frames-dir", default="data/frames")
+    cv.add_argument("--cube-dir", default="data/cube")
+    cv.add_argument("--sphere-dir", default="data/sphere")
+    cv.set_defaults(func=cmd_curve)
+
     bench = sub.add_parser("bench", help="benchmarks that print figures").add_subparsers(dest="bench_command",
                                                                                         required=True)
     sensors = bench.add_parser("sensors", help="cube + sphere extraction vs the published way; cache size")
