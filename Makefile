@@ -12,7 +12,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 APT_PACKAGES := libusb-1.0-0 libgomp1
 TEST_APT_PACKAGES := chromium chromium-driver
 
-.PHONY: setup system-deps test-system-deps repro tables test clean
+.PHONY: setup system-deps test-system-deps repro tables long test clean
 
 setup: system-deps $(STAMP)
 
@@ -44,6 +44,16 @@ repro: setup
 tables: repro
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) -m gears.cli ablations
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc repro tables
+
+# The `long` profile (issue 16; docs/experiments.md): the whole pipeline on twice the MoCap
+# sequences per training object, as a DVC experiment (the workspace is left alone; the results:
+# `dvc exp show`). An experiment of that name from this commit is reported, not overwritten.
+LONG_SETTINGS := -S raw_mocap.sequences_per_train_object=16
+long: repro
+	@name=long-$$(git rev-parse --short HEAD); \
+	if git show-ref --quiet --verify "refs/exps/$$(git rev-parse HEAD | cut -c1-2)/$$(git rev-parse HEAD | cut -c3-)/$$name"; then \
+	  echo "experiment $$name exists (dvc exp show; dvc exp remove $$name to run it again)"; \
+	else PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc exp run --temp -n $$name $(LONG_SETTINGS); fi
 
 test: setup test-system-deps
 	$(PY) -m pytest -q tests
