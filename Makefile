@@ -50,8 +50,8 @@ tables: repro
 # `dvc exp show`). An experiment of that name from this commit is reported, not overwritten.
 LONG_SETTINGS := -S raw_mocap.sequences_per_train_object=16
 long: repro
-	@name=long-$$(git rev-parse --short HEAD); \
-	if git show-ref --quiet --verify "refs/exps/$$(git rev-parse HEAD | cut -c1-2)/$$(git rev-parse HEAD | cut -c3-)/$$name"; then \
+	@head=$$(git rev-parse HEAD); name=long-$${head:0:7}; \
+	if git show-ref --quiet --verify "refs/exps/$${head:0:2}/$${head:2}/$$name"; then \
 	  echo "experiment $$name exists (dvc exp show; dvc exp remove $$name to run it again)"; \
 	else PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc exp run --temp -n $$name $(LONG_SETTINGS); fi
 

@@ -85,6 +85,8 @@ def run_curve(name: str, settings: dict, subset: str, out: str | Path, params: d
     out = Path(out)
     run_dir = out / name
     template = template_joints(load_hand_model(hand_model_path(params)))
+    val = WindowDataset(frames_dir, cube_dir, ("val",), cfg.window, cfg.stride, include_synthetic=False,
+                        sphere_dir=sphere_dir, with_cube=False, cache_size=cfg.cache_segments)
     start = time.perf_counter()
     if subset == "all":
         result = train_disp_net(frames_dir, cube_dir, sphere_dir, template, cfg, run_dir, progress=progress)
@@ -95,8 +97,6 @@ def run_curve(name: str, settings: dict, subset: str, out: str | Path, params: d
                              include_synthetic=cfg.use_synthetic, sphere_dir=sphere_dir, with_cube=False,
                              cache_size=cfg.cache_segments)
         keep = subset_windows(full.sequences, full.windows, subset)
-        val = WindowDataset(frames_dir, cube_dir, ("val",), cfg.window, cfg.stride, include_synthetic=False,
-                            sphere_dir=sphere_dir, with_cube=False, cache_size=cfg.cache_segments)
         model = build_disp_net(template, cfg, use_sensor=sphere_radius(frames_dir, sphere_dir) > 0)
         tag = f"{cache_fingerprint(frames_dir, sphere_dir)}|loss={cfg.loss}|surface={cfg.surface_weight}|{subset}"
         result = train(model, torch.utils.data.Subset(full, keep.tolist()),
@@ -104,8 +104,6 @@ def run_curve(name: str, settings: dict, subset: str, out: str | Path, params: d
                        train_config(cfg), run_dir, val_dataset=val if len(val) else None, progress=progress,
                        data_tag=tag)
     seconds = time.perf_counter() - start
-    val = WindowDataset(frames_dir, cube_dir, ("val",), cfg.window, cfg.stride, include_synthetic=False,
-                        sphere_dir=sphere_dir, with_cube=False)
     record = {"name": name, "settings": settings, "subset": subset, "seconds": round(seconds),
               "best_epoch": result.best_epoch,
               "train_loss": [h["train/loss"] for h in result.history],

@@ -103,6 +103,8 @@ def split_breakdown(hand_data: HandModelData, frames_dir: str | Path, prediction
         tip_rows = [t - 1 for t in tips]
         contact = np.abs(joint_distance[:, tip_rows]) < HOLD_DISTANCE                      # (T,5)
         normals = surface_normals(fields[key], local[:, tip_rows].reshape(-1, 3)).reshape(len(gt), -1, 3)
+        bands = [(band, (np.abs(joint_distance) >= lo) & (np.abs(joint_distance) < hi))   # (T,20) each
+                 for band, lo, hi in DISTANCE_BANDS]
         for variant in sorted({v for v, s in preds.index if s == seg.name}):
             pred = np.asarray(preds.loc[(variant, seg.name), "joints"]).reshape(-1, 21, 3)
             err = np.linalg.norm(pred - gt, axis=-1) * 1e3
@@ -113,8 +115,7 @@ def split_breakdown(hand_data: HandModelData, frames_dir: str | Path, prediction
             tip_error = np.einsum("tji,tkj->tki", rot, pred[:, tips] - gt[:, tips])  # object frame
             parts = (np.linalg.norm(tip_error, axis=-1), *normal_tangential(tip_error, normals))
             frame["contact tip count"] = contact.sum(1)
-            for band, lo, hi in DISTANCE_BANDS:
-                inside = (np.abs(joint_distance) >= lo) & (np.abs(joint_distance) < hi)   # (T,20)
+            for band, inside in bands:
                 frame[f"{band} joints"] = inside.sum(1)
                 frame[f"{band} error sum"] = (err[:, 1:] * inside).sum(1)
             with np.errstate(invalid="ignore"):
