@@ -69,6 +69,7 @@ stages:
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/mesh_file.py
+    - pipeline/data/object_variants.py
     - pipeline/data/objects.py
     - pipeline/data/records.py
     - pipeline/data/splits.py
@@ -79,6 +80,7 @@ stages:
     - data/sources/objects.json
     params:
     - objects
+    - object_variants
     outs:
     - data/objects
   raw_mocap:

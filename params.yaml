@@ -35,6 +35,13 @@ objects:
   sample_points: 8192     # dense surface sample per object, for the sensors
   seed: 0
 
+object_variants:
+  # More training objects: seeded copies of every training object, each stretched by its own
+  # factor along each axis (new curvatures and proportions; held-out objects are never copied).
+  per_train_object: 0     # copies per training object (0: none)
+  scale: [0.75, 1.3]      # range of each axis's factor
+  seed: 0
+
 raw_mocap:
   seed: 0
   sequences_per_train_object: 8

@@ -2,7 +2,8 @@
 
 params.yaml `objects.source`: `grab` (GRAB's meshes from the installed myosuite; the
 procedural primitives if it is absent), `primitives`, or `folder` (every ply/obj/stl in
-`objects.folder`). Writes data/objects/{meshes/*.ply, index.parquet, samples.parquet}.
+`objects.folder`); params.yaml `object_variants` adds seeded per-axis scaled copies of every
+training object (pipeline/data/object_variants.py). Writes data/objects/{meshes/*.ply, index.parquet, samples.parquet}.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import logging
 import sys
 from pathlib import Path
 
+from pipeline.data.object_variants import ObjectVariantsParams, scaled_variants
 from pipeline.data.objects import ObjectsParams, folder_objects, grab_objects, primitive_objects, write_library
 from pipeline.params import ParamsError, dataclass_params, section
 from stages.stage import run_stage
@@ -35,6 +37,12 @@ def run(params: dict, timings: dict) -> None:
         objects = folder_objects(cfg.folder)
     else:
         raise ParamsError(f"params.yaml: objects.source must be grab, primitives or folder, got {source!r}")
+    variants = dataclass_params(ObjectVariantsParams, section(params, "object_variants"), "object_variants")
+    copies = scaled_variants(objects, variants)
+    if copies:
+        log.info("adding %d scaled copies of the training objects (factors per axis in %s)",
+                 len(copies), list(variants.scale))
+    objects = objects + copies
     index = write_library(objects, OUT_DIR, cfg.sample_points, cfg.seed)
     log.info("wrote %d objects (%s) to %s", len(index), dict(index["split"].value_counts()), OUT_DIR)
 

@@ -16,6 +16,7 @@ from model.size_benchmark import SizeBenchmarkParams
 from model.init_joints import InitJointsParams
 from model.training import DispTrainParams, InitTrainParams
 from pipeline.data.frames import FrameParams
+from pipeline.data.object_variants import ObjectVariantsParams
 from pipeline.data.objects import ObjectsParams
 from pipeline.data.sensor_cache import CubeParams, SphereParams
 from pipeline.data.synth.mocap import MocapParams
@@ -33,6 +34,7 @@ PAIRS = [
     ("parallel", ParallelParams),
     ("hand_model", OpenHandParams),
     ("objects", ObjectsParams),
+    ("object_variants", ObjectVariantsParams),
     ("raw_mocap", MocapParams),
     ("static_grasps", StaticGraspParams),
     ("obman_seqs", ObmanSeqParams),
