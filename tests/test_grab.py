@@ -65,6 +65,20 @@ def test_reader_matches_grab_recipe(tmp_path, open_hand):
     assert left.side == "left"
 
 
+def test_a_tree_of_links_into_a_cache_reads_from_the_tree(tmp_path, open_hand):
+    """DVC's symlink cache type leaves every file a link into the cache: the mesh paths are taken
+    from the tree the link lies in, not from the cache folder the link points to."""
+    path, *_ = _make_grab_tree(tmp_path / "real", open_hand)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "blob").write_bytes(path.read_bytes())
+    path.unlink()
+    os.symlink(cache / "blob", path)
+    rec = read_grab_sequence(path, "right")
+    np.testing.assert_allclose(rec.hand_template, open_hand.v_template, atol=1e-6)
+    assert rec.object_mesh == tmp_path / "real/tools/object_meshes/contact_meshes/mug.ply"
+
+
 def test_writer_is_deterministic(tmp_path, open_hand):
     a, *_ = _make_grab_tree(tmp_path / "a", open_hand)
     b, *_ = _make_grab_tree(tmp_path / "b", open_hand)

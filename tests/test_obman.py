@@ -156,6 +156,20 @@ def test_round_trip(models, tmp_path, box_mesh, side, scale):
     np.testing.assert_allclose(record_pca.transl, record.transl, atol=1e-9)
 
 
+def test_object_path_is_taken_in_the_tree_of_links(models, tmp_path, box_mesh):
+    """A mesh that links into a cache folder (DVC's symlink cache type) is recorded by its place
+    in the tree, so the reader finds it beside the dataset, not relative to the cache."""
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "blob").write_bytes(box_mesh.read_bytes())
+    linked = tmp_path / "objects" / "linked.ply"
+    os.symlink(cache / "blob", linked)
+    path = _write(_meta_path(tmp_path), _grasp(models["right"], linked, seed=3))
+    assert load_pickle(path)["obj_path"] == os.path.join("..", "objects", "linked.ply")
+    record, _ = read_obman_meta(path, hand_model=models["right"])
+    assert record.object_mesh == tmp_path / "obman" / ".." / "objects" / "linked.ply"
+
+
 def test_real_obman_45d_hand_pose_reads_alike(models, tmp_path, box_mesh):
     path = _write(_meta_path(tmp_path), _grasp(models["right"], box_mesh, seed=8))
     full, _ = read_obman_meta(path, hand_model=models["right"])

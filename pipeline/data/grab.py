@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import logging
+import os
 import zipfile
 from pathlib import Path
 from typing import Any, Iterator
@@ -47,8 +48,9 @@ def hand_part_id(side: str, joint: int) -> int:
 
 
 def grab_root_of(npz_path: Path) -> Path:
-    """The GRAB root of ``root/grab/sN/file.npz``."""
-    return npz_path.resolve().parent.parent.parent
+    """The GRAB root of ``root/grab/sN/file.npz`` (the links in the path are not followed: a
+    file that links into a cache, as DVC's symlink cache type makes, keeps its tree's root)."""
+    return Path(os.path.abspath(npz_path)).parent.parent.parent
 
 
 def _item(data: dict, key: str, path: Path) -> Any:

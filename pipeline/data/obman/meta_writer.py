@@ -74,9 +74,11 @@ def write_obman_meta(path: str | Path, grasp: StaticGrasp, object_scale: float,
     pix = (joints_cam @ blender_to_opencv().T) @ calib.T
     coords_2d = pix[:, :2] / pix[:, 2:3]
 
-    mesh = Path(grasp.object_mesh).resolve()       # a relative path is taken from the cwd
+    # absolute without following links (a relative path is taken from the cwd), so a tree of
+    # links into a cache (DVC's symlink cache type) gives the path in the tree, not in the cache
+    mesh = Path(os.path.abspath(grasp.object_mesh))
     try:  # relative to the dataset root, so the dataset can move with its objects
-        obj_path = os.path.relpath(mesh, dataset_root(path).resolve())
+        obj_path = os.path.relpath(mesh, os.path.abspath(dataset_root(path)))
     except ValueError:  # on another drive (Windows): keep it absolute
         obj_path = str(mesh)
     meta = {
