@@ -744,20 +744,11 @@ stages:
       - stages/baseline_features.py
       - model/__init__.py
       - model/baseline.py
+      - model/baselines/${item}
       - model/baselines/__init__.py
       - model/baselines/common.py
-      - model/baselines/grip.py
-      - model/baselines/grip_features.py
-      - model/baselines/grip_net.py
-      - model/baselines/manipnet.py
-      - model/baselines/manipnet_features.py
-      - model/baselines/manipnet_net.py
       - model/baselines/runs.py
       - model/baselines/settings.py
-      - model/baselines/toch.py
-      - model/baselines/toch_field.py
-      - model/baselines/toch_fit.py
-      - model/baselines/toch_net.py
       - model/dataset.py
       - model/device.py
       - model/disp_net.py
@@ -832,19 +823,10 @@ stages:
       - stages/train_baseline.py
       - model/__init__.py
       - model/baseline.py
+      - model/baselines/${item}
       - model/baselines/__init__.py
       - model/baselines/common.py
-      - model/baselines/grip.py
-      - model/baselines/grip_features.py
-      - model/baselines/grip_net.py
-      - model/baselines/manipnet.py
-      - model/baselines/manipnet_features.py
-      - model/baselines/manipnet_net.py
       - model/baselines/settings.py
-      - model/baselines/toch.py
-      - model/baselines/toch_field.py
-      - model/baselines/toch_fit.py
-      - model/baselines/toch_net.py
       - model/dataset.py
       - model/device.py
       - model/disp_net.py
@@ -923,20 +905,11 @@ stages:
       - stages/predict_baseline.py
       - model/__init__.py
       - model/baseline.py
+      - model/baselines/${item}
       - model/baselines/__init__.py
       - model/baselines/common.py
-      - model/baselines/grip.py
-      - model/baselines/grip_features.py
-      - model/baselines/grip_net.py
-      - model/baselines/manipnet.py
-      - model/baselines/manipnet_features.py
-      - model/baselines/manipnet_net.py
       - model/baselines/runs.py
       - model/baselines/settings.py
-      - model/baselines/toch.py
-      - model/baselines/toch_field.py
-      - model/baselines/toch_fit.py
-      - model/baselines/toch_net.py
       - model/dataset.py
       - model/device.py
       - model/disp_net.py
@@ -1171,12 +1144,12 @@ stages:
     - model/baseline.py
     - model/baselines/__init__.py
     - model/baselines/common.py
-    - model/baselines/grip.py
-    - model/baselines/grip_features.py
-    - model/baselines/grip_net.py
-    - model/baselines/manipnet.py
-    - model/baselines/manipnet_features.py
-    - model/baselines/manipnet_net.py
+    - model/baselines/grip/__init__.py
+    - model/baselines/grip/features.py
+    - model/baselines/grip/net.py
+    - model/baselines/manipnet/__init__.py
+    - model/baselines/manipnet/features.py
+    - model/baselines/manipnet/net.py
     - model/baselines/runs.py
     - model/baselines/settings.py
     - model/dataset.py

@@ -15,7 +15,6 @@ import sys
 import time
 from pathlib import Path
 
-from model.baselines import grip, manipnet, toch  # noqa: F401  (the methods this stage runs)
 from model.baselines.runs import extract_split
 from model.baselines.settings import extraction_workers, method_params
 from model.predictions import read_sequences
@@ -24,6 +23,10 @@ from pipeline.parallel import parallel_params
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
 from stages.foreach import run_stage
+
+# A run's item names its method's package, model.baselines.<item>, imported when the stage runs
+# it (model.baselines.method_module); tests/import_graph.py lists that package in the item's deps.
+ITEM_PACKAGE = "model.baselines"
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import torch
 
-from model.baselines import grip, manipnet, toch  # noqa: F401  (the methods this stage runs)
 from model.baselines.common import load_baseline
 from model.baselines.runs import predict_split
 from model.baselines.settings import method_params
@@ -25,6 +24,10 @@ from pipeline.atomic import atomic_dir
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
 from stages.foreach import run_stage
+
+# A run's item names its method's package, model.baselines.<item>, imported when the stage runs
+# it (model.baselines.method_module); tests/import_graph.py lists that package in the item's deps.
+ITEM_PACKAGE = "model.baselines"
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")

@@ -14,13 +14,17 @@ from pathlib import Path
 
 import torch
 
-from model.baselines import grip, manipnet, method_module, toch  # noqa: F401  (the methods this stage trains)
+from model.baselines import method_module
 from model.baselines.common import BaselineData, feature_settings, save_baseline
 from model.baselines.settings import method_params
 from pipeline.hand.layer import load_hand_model
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
 from stages.foreach import run_stage
+
+# A run's item names its method's package, model.baselines.<item>, imported when the stage runs
+# it (model.baselines.method_module); tests/import_graph.py lists that package in the item's deps.
+ITEM_PACKAGE = "model.baselines"
 
 FRAMES_DIR = Path("data/frames")
 CUBE_DIR = Path("data/cube")

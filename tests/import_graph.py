@@ -150,10 +150,48 @@ def covered_code(deps: list[str], root: Path = ROOT) -> set[Path]:
     return files
 
 
-def code_deps(module: str, root: Path = ROOT) -> list[str]:
-    """The code deps ``python -m module`` needs, one file each, sorted (stage module first)."""
+def item_package(module: str, root: Path = ROOT) -> str | None:
+    """The dotted package a ``foreach`` stage's module names in a module-level
+    ``ITEM_PACKAGE = "..."``: each item of the stage runs the subpackage ``ITEM_PACKAGE.<item>``,
+    imported by name at run time (so no import statement shows it). None when it names none."""
+    tree = ast.parse(module_path(module, root).read_text())
+    for node in tree.body:
+        if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)
+                and any(isinstance(t, ast.Name) and t.id == "ITEM_PACKAGE" for t in node.targets)):
+            return node.value.value
+    return None
+
+
+def stage_closure(module: str, item: str | None = None, root: Path = ROOT) -> set[Path]:
+    """Every project file stage ``module`` can import when run for ``item`` (a ``foreach``
+    stage's item, or None): its :func:`import_closure`, plus that of ``ITEM_PACKAGE.<item>``
+    when the module names an :func:`item_package`."""
+    files = import_closure(module, root)
+    package = item_package(module, root)
+    if package and item is not None:
+        files |= import_closure(f"{package}.{item}", root)
+    return files
+
+
+def code_deps(module: str, root: Path = ROOT, items: list[str] | None = None) -> list[str]:
+    """The code deps ``python -m module`` needs, sorted (stage module first): one file each, and
+    for a ``foreach`` stage over ``items`` whose module names an :func:`item_package`, that
+    package's ``<pkg>/${item}`` folder in place of each item's own files (the rest must be the
+    same for every item, or the template could not list them)."""
     start = module_path(module, root).relative_to(root).as_posix()
-    rest = sorted(p.relative_to(root).as_posix() for p in import_closure(module, root))
+    package = item_package(module, root) if items else None
+    if package is None:
+        rest = sorted(p.relative_to(root).as_posix() for p in import_closure(module, root))
+    else:
+        folder = package.replace(".", "/")
+        shared = set()
+        for item in items:
+            own = root / folder / str(item)
+            shared.add(frozenset(p for p in stage_closure(module, str(item), root) if own not in p.parents))
+        if len(shared) != 1:
+            raise ValueError(f"{module}: its items import different files outside {folder}/<item>; "
+                             f"one foreach template cannot list them")
+        rest = sorted([p.relative_to(root).as_posix() for p in shared.pop()] + [f"{folder}/${{item}}"])
     return [start] + [p for p in rest if p != start]
 
 
@@ -163,9 +201,10 @@ def write_code_deps(root: Path = ROOT) -> list[str]:
     doc = yaml.safe_load((root / "dvc.yaml").read_text())
     changed = []
     for name, stage in doc["stages"].items():
+        items = stage.get("foreach")
         stage = stage.get("do", stage)   # a foreach stage: its template
         deps = stage.get("deps", [])
-        new = code_deps(stage_module(stage), root) + [d for d in deps if not is_code_dep(d)]
+        new = code_deps(stage_module(stage), root, items) + [d for d in deps if not is_code_dep(d)]
         if new != deps:
             stage["deps"] = new
             changed.append(name)
@@ -182,7 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(write_code_deps()) or "dvc.yaml: code deps already match the imports")
         return 0
     for name, stage in read_stages().items():
-        print(name, *code_deps(stage_module(stage)), sep="\n  ")
+        item = name.partition("@")[2] or None
+        print(name, *sorted(p.relative_to(ROOT).as_posix() for p in stage_closure(stage_module(stage), item)),
+              sep="\n  ")
     return 0
 
 

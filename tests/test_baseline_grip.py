@@ -14,9 +14,9 @@ from scipy.spatial.distance import cdist
 
 from model.baselines import grip
 from model.baselines.common import BaselineData, SegmentScene
-from model.baselines.grip_features import farthest_point_order, mean_hand
-from model.baselines import grip_net
-from model.baselines.grip_net import GripNet, HandSubset
+from model.baselines.grip.features import farthest_point_order, mean_hand
+from model.baselines.grip import net as grip_net
+from model.baselines.grip.net import GripNet, HandSubset
 from model.predictions import SegmentData
 from model.sensor_inputs import Scene
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle

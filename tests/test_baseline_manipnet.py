@@ -14,9 +14,9 @@ import trimesh
 
 from model.baselines import manipnet
 from model.baselines.common import BaselineData, SegmentScene
-from model.baselines.manipnet_features import (SurfaceProbe, ambient_sensor, chain_rotations,
+from model.baselines.manipnet.features import (SurfaceProbe, ambient_sensor, chain_rotations,
                                                hand_geometry, pose_sensors, skin_vertices, trajectory_features)
-from model.baselines.manipnet_net import ManipNet
+from model.baselines.manipnet.net import ManipNet
 from model.predictions import SegmentData
 from model.sensor_inputs import Scene, to_world
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle

@@ -14,14 +14,14 @@ import torch
 import trimesh
 
 from model.baselines import toch
-from model.baselines.toch_field import (
+from model.baselines.toch.field import (
     closest_template_faces,
     correspondence_field,
     decimated_faces,
     farthest_point_sampling,
 )
-from model.baselines.toch_fit import fit_pose, hand_joints, posed_points, skinned_basis
-from model.baselines.toch_net import TochNet, build, field_loss
+from model.baselines.toch.fit import fit_pose, hand_joints, posed_points, skinned_basis
+from model.baselines.toch.net import TochNet, build, field_loss
 from model.sensor_inputs import Scene
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.geometry.sensors import ObjectPoints

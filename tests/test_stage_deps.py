@@ -14,7 +14,7 @@ import pytest
 
 from pipeline.data.source_fingerprint import source_fingerprints, tree_fingerprint
 from tests.import_graph import (ROOT, code_deps, covered_code, import_closure, imported_modules, read_stages,
-                                stage_module)
+                                stage_closure, stage_module)
 
 STAGES = read_stages()
 
@@ -22,7 +22,7 @@ STAGES = read_stages()
 @pytest.mark.parametrize("name", sorted(STAGES))
 def test_a_stages_code_deps_are_exactly_what_it_imports(name):
     stage = STAGES[name]
-    imported = import_closure(stage_module(stage))
+    imported = stage_closure(stage_module(stage), name.partition("@")[2] or None)
     listed = covered_code(stage.get("deps", []))
     missing = sorted(p.relative_to(ROOT).as_posix() for p in imported - listed)
     extra = sorted(p.relative_to(ROOT).as_posix() for p in listed - imported)
@@ -45,6 +45,36 @@ def test_the_import_reader_sees_lazy_relative_and_submodule_imports(tmp_path):
     assert closure == {"pipeline/__init__.py", "pipeline/sub/__init__.py", "pipeline/sub/a.py", "pipeline/sub/b.py",
                        "pipeline/sub/c.py", "pipeline/sub/d.py"}
     assert code_deps("pipeline.sub.a", tmp_path)[0] == "pipeline/sub/a.py"
+
+
+def _item_tree(root, b_imports):
+    for name, text in {"stages/__init__.py": "", "stages/s.py": 'from model import common\nITEM_PACKAGE = "model.m"\n',
+                       "model/__init__.py": "", "model/common.py": "", "model/shared.py": "", "model/extra.py": "",
+                       "model/m/__init__.py": "", "model/m/a/__init__.py": "from model import shared\nfrom . import net\n",
+                       "model/m/a/net.py": "", "model/m/b/__init__.py": b_imports}.items():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text(text)
+    return root
+
+
+def test_a_foreach_stage_lists_its_items_package_as_one_folder(tmp_path):
+    """A stage whose items name subpackages (ITEM_PACKAGE) depends on its own item's package only,
+    as the folder ``<pkg>/${item}``, and on the files every item's package shares."""
+    root = _item_tree(tmp_path / "same", "from model import shared\n")
+    rel = lambda files: {p.relative_to(root).as_posix() for p in files}
+    assert rel(stage_closure("stages.s", "a", root)) == {
+        "stages/__init__.py", "stages/s.py", "model/__init__.py", "model/common.py", "model/shared.py",
+        "model/m/__init__.py", "model/m/a/__init__.py", "model/m/a/net.py"}
+    assert rel(stage_closure("stages.s", None, root)) == {"stages/__init__.py", "stages/s.py", "model/__init__.py",
+                                                          "model/common.py"}
+    assert code_deps("stages.s", root, ["a", "b"]) == [
+        "stages/s.py", "model/__init__.py", "model/common.py", "model/m/${item}", "model/m/__init__.py",
+        "model/shared.py", "stages/__init__.py"]
+    assert covered_code(["model/m/a"], root) == {root / "model/m/a/__init__.py", root / "model/m/a/net.py"}
+    # an item importing a shared file the others do not: no one template fits both
+    other = _item_tree(tmp_path / "other", "from model import shared\nimport model.extra\n")
+    with pytest.raises(ValueError, match="items import different files"):
+        code_deps("stages.s", other, ["a", "b"])
 
 
 # the stages that read a real data root named by a param, and the fingerprint each depends on

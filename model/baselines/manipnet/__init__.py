@@ -1,6 +1,6 @@
 """ManipNet on MANO (a CPU-sized version of the published design; facts: ../shared/BASELINES.md):
 an MLP that predicts the next frame's hand from the current hand, the wrist/object trajectory
-and three object sensors (:mod:`model.baselines.manipnet_features`), rolled out
+and three object sensors (:mod:`model.baselines.manipnet.features`), rolled out
 autoregressively.
 
 - Features (``extract``): every split gets the pose-independent inputs, trajectory (T,21,15)
@@ -29,9 +29,9 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from model.baselines.manipnet_features import (SurfaceProbe, future_frames, grid_centres, hand_geometry,
+from model.baselines.manipnet.features import (SurfaceProbe, future_frames, grid_centres, hand_geometry,
                                                ambient_sensor, pose_features, pose_sensors, trajectory_features)
-from model.baselines.manipnet_net import ManipNet
+from model.baselines.manipnet.net import ManipNet
 from model.sensor_inputs import to_world
 from model.train import TrainConfig, seed_everything
 from model.train import train as train_loop

@@ -8,7 +8,7 @@ the given wrist: a basis of ``bps_points`` points uniform in the palm-side half 
 the object (every distance here is to the first ``object_points`` of the object's sample, an
 area-uniform subsample: GRIP's 2048 object points); ``n_field`` farthest-point hand vertices, exp(-50 d); the mean of those
 distances over frames t .. t+horizon-1 and its velocity; the object's pose in the wrist frame and
-the wrist's motion t -> t+1 (:func:`model.baselines.grip_features.wrist_features`).
+the wrist's motion t -> t+1 (:func:`model.baselines.grip.features.wrist_features`).
 
 Training (:func:`train`): CNet on ``window``-frame windows, then RNet on CNet's (frozen) outputs
 of every frame; both with :func:`model.train.train`, keeping the weights of the lowest val loss.
@@ -30,9 +30,9 @@ import torch
 from torch.utils.data import Dataset
 
 from model.baselines.common import SegmentScene
-from model.baselines.grip_features import (FPS, farthest_point_order, future_window, hemisphere_basis, mean_hand,
+from model.baselines.grip.features import (FPS, farthest_point_order, future_window, hemisphere_basis, mean_hand,
                                            object_distances, palm_normal, wrist_features)
-from model.baselines.grip_net import GripNet, HandSubset, pose_matrices
+from model.baselines.grip.net import GripNet, HandSubset, pose_matrices
 from model.train import TrainConfig, seed_everything
 from model.train import train as train_loop
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_rotation_6d

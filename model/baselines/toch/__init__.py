@@ -7,13 +7,13 @@ Features per segment (:func:`extract`): ``input`` (T,P,5), the field of the flat
 pose, zero shape, global orientation = the wrist rotation, joint 0 at the wrist position);
 on the train split also ``target`` (T,P,5), the field of the ground-truth hand (the
 subject's template posed by the frames' MANO parameters). P object points: a farthest point
-sample of the object's surface sample, in the object frame (:mod:`model.baselines.toch_field`).
+sample of the object's surface sample, in the object frame (:mod:`model.baselines.toch.field`).
 The rays are cast on a decimated hand (``ray_faces`` triangles whose vertices are template
 vertices, posed by the same skinning), so corr still refers to the full template.
-Network: :mod:`model.baselines.toch_net` (ours besides TOCH: it also sees each object point in
+Network: :mod:`model.baselines.toch.net` (ours besides TOCH: it also sees each object point in
 the wrist's frame, computed from the wrist trajectory and the object pose at training and
 prediction time, and its corr / dist heads are offsets from the input field's); hand fit:
-:mod:`model.baselines.toch_fit`, on the points of confident mask and |dist| <= fit_max_dist.
+:mod:`model.baselines.toch.fit`, on the points of confident mask and |dist| <= fit_max_dist.
 """
 
 from __future__ import annotations
@@ -27,15 +27,15 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from model.baselines.toch_field import (
+from model.baselines.toch.field import (
     closest_template_faces,
     correspondence_field,
     decimated_faces,
     farthest_point_sampling,
 )
-from model.baselines.toch_fit import fit_pose, hand_joints
-from model.baselines.toch_net import TochNet, field_loss
-from model.baselines.toch_net import build as build_net
+from model.baselines.toch.fit import fit_pose, hand_joints
+from model.baselines.toch.net import TochNet, field_loss
+from model.baselines.toch.net import build as build_net
 from model.train import TrainConfig, seed_everything
 from model.train import train as train_loop
 from pipeline.geometry.rotations import matrix_to_axis_angle
