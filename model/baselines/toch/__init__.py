@@ -19,7 +19,6 @@ prediction time, and its corr / dist heads are offsets from the input field's); 
 from __future__ import annotations
 
 import copy
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -236,7 +235,6 @@ def train(data, p: Params, run_dir, live_dir):
     """Train on data.train's (input, target) fields, select on data.val (its target fields are
     computed here from the ground truth). Returns (model, history)."""
     torch.set_num_threads(p.threads)
-    began = time.perf_counter()
     train_segs = [(f["input"], f["target"], *segment_inputs(s, p)) for s, f in data.train]
     val_segs = [(f["input"], target_field(s, data.hand, p), *segment_inputs(s, p)) for s, f in data.val]
     seed_everything(p.seed)
@@ -250,9 +248,7 @@ def train(data, p: Params, run_dir, live_dir):
                          select_best=True)
     result = train_loop(model, WindowDataset(train_segs, p.window, p.train_stride), _loss_fn(p), config,
                         Path(run_dir), val_dataset=WindowDataset(val_segs, p.window, p.window), live_dir=live_dir)
-    history = [dict(h, seconds=time.perf_counter() - began) if i == len(result.history) - 1 else h
-               for i, h in enumerate(result.history)]
-    return result.model, history
+    return result.model, result.history   # no wall-clock seconds: the model file's bytes are reproducible
 
 
 # ----------------------------------------------------------------------------- inference
