@@ -126,6 +126,11 @@ def read_stages(root: Path = ROOT) -> dict:
     return out
 
 
+def stage_item(name: str) -> str | None:
+    """The item of a ``name@item`` stage of :func:`read_stages`, or None for a plain stage."""
+    return name.partition("@")[2] or None
+
+
 def stage_module(stage: dict) -> str:
     """``stages.X`` of a stage whose cmd is ``python -m stages.X``."""
     match = STAGE_CMD.match(stage["cmd"].strip())
@@ -221,8 +226,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(write_code_deps()) or "dvc.yaml: code deps already match the imports")
         return 0
     for name, stage in read_stages().items():
-        item = name.partition("@")[2] or None
-        print(name, *sorted(p.relative_to(ROOT).as_posix() for p in stage_closure(stage_module(stage), item)),
+        print(name, *sorted(p.relative_to(ROOT).as_posix() for p in stage_closure(stage_module(stage), stage_item(name))),
               sep="\n  ")
     return 0
 

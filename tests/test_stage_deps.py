@@ -14,7 +14,7 @@ import pytest
 
 from pipeline.data.source_fingerprint import source_fingerprints, tree_fingerprint
 from tests.import_graph import (ROOT, code_deps, covered_code, import_closure, imported_modules, read_stages,
-                                stage_closure, stage_module)
+                                stage_closure, stage_item, stage_module)
 
 STAGES = read_stages()
 
@@ -22,7 +22,7 @@ STAGES = read_stages()
 @pytest.mark.parametrize("name", sorted(STAGES))
 def test_a_stages_code_deps_are_exactly_what_it_imports(name):
     stage = STAGES[name]
-    imported = stage_closure(stage_module(stage), name.partition("@")[2] or None)
+    imported = stage_closure(stage_module(stage), stage_item(name))
     listed = covered_code(stage.get("deps", []))
     missing = sorted(p.relative_to(ROOT).as_posix() for p in imported - listed)
     extra = sorted(p.relative_to(ROOT).as_posix() for p in listed - imported)

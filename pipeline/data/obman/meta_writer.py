@@ -78,7 +78,7 @@ def write_obman_meta(path: str | Path, grasp: StaticGrasp, object_scale: float,
     # links into a cache (DVC's symlink cache type) gives the path in the tree, not in the cache
     mesh = Path(os.path.abspath(grasp.object_mesh))
     try:  # relative to the dataset root, so the dataset can move with its objects
-        obj_path = os.path.relpath(mesh, os.path.abspath(dataset_root(path)))
+        obj_path = os.path.relpath(mesh, dataset_root(path))   # relpath makes both absolute, links kept
     except ValueError:  # on another drive (Windows): keep it absolute
         obj_path = str(mesh)
     meta = {
