@@ -221,7 +221,7 @@ def map_segment_groups(job: Callable[[list[int]], list[tuple]], seqs: pd.DataFra
 
 @dataclass(frozen=True)
 class _FitJob:
-    """What a worker needs to fit a group of segments (picklable for spawned processes)."""
+    """What a worker needs to fit a group of segments (picklable for the pools' worker processes)."""
 
     hand: HandModel
     frames_dir: Path

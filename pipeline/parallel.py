@@ -2,9 +2,15 @@
 stages (synthesis, frames, sensors, fitting, evaluation).
 
 Two backends (params.yaml ``parallel``, :class:`ParallelParams`): ``process`` (a pool of
-``workers`` spawned processes on this machine, or in-process) and ``ray`` (one Ray task per
-job, on a local Ray instance or a cluster; the optional extra ``pip install 'gears[ray]'``).
+``workers`` processes on this machine, or in-process) and ``ray`` (one Ray task per job, on
+a local Ray instance or a cluster; the optional extra ``pip install 'gears[ray]'``).
 Callers sort the results, so every backend writes the same bytes.
+
+The pools' processes come from a fork server (where the platform has one): a clean process,
+started with a stage's first pool, that imports the heavy libraries (:data:`PRELOAD`) once
+and forks every worker of every later pool from there. A spawned worker imported them
+itself, a few seconds per pool; plain ``fork`` of the stage's process would skip that too,
+but a child forked after torch's OpenMP threads ran hangs in its first parallel op.
 """
 
 from __future__ import annotations
@@ -21,6 +27,8 @@ from pipeline.errors import UserError
 from pipeline.params import dataclass_params
 
 BACKENDS = ("process", "ray")
+# imported once by the fork server, so the pools' workers start with them loaded
+PRELOAD = ("numpy", "pandas", "pyarrow", "torch", "trimesh", "open3d")
 RAY_MISSING = "parallel.backend is ray but ray is not installed: pip install 'gears[ray]'"
 
 
@@ -30,7 +38,7 @@ class ParallelError(UserError, RuntimeError):
 
 @dataclass(frozen=True)
 class ParallelParams:
-    """params.yaml ``parallel``: backend (``process``: each stage's ``workers`` spawned
+    """params.yaml ``parallel``: backend (``process``: each stage's ``workers``
     processes on this machine | ``ray``: every job a Ray task, as many at once as the Ray
     cluster has CPUs; a stage's ``workers`` is then not used); ray_address (``ray``: null
     starts a local Ray instance for the stage and stops it after, ``auto`` joins the cluster
@@ -57,11 +65,30 @@ def _set_torch_threads(threads: int) -> None:
     torch.set_num_threads(threads)
 
 
+def _work_module(work: Callable) -> str | None:
+    """The module a job callable (function, functools.partial or callable object) comes from."""
+    func = getattr(work, "func", work)
+    module = getattr(func, "__module__", None) or type(func).__module__
+    return None if module in ("__main__", "builtins") else module
+
+
+def pool_context(work: Callable | None = None) -> mp.context.BaseContext:
+    """The start method of the pools: the fork server, preloaded with :data:`PRELOAD` and
+    the module of ``work`` (only the first pool of a process starts the server, so only its
+    preload list counts), or ``spawn`` where there is no fork server (Windows)."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    module = None if work is None else _work_module(work)
+    ctx.set_forkserver_preload([*PRELOAD, *([module] if module else [])])
+    return ctx
+
+
 def map_jobs(work: Callable[[object], list], jobs: Sequence, workers: int, desc: str, unit: str,
              sizes: Iterable[int], torch_threads: int | None = None,
              parallel: ParallelParams = ParallelParams()) -> list:
     """Concatenated results of ``work(job)`` (each a list) over jobs, in ``workers``
-    spawned processes (in-process when workers <= 1), or as Ray tasks with
+    processes (:func:`pool_context`; in-process when workers <= 1), or as Ray tasks with
     ``parallel.backend`` ray (:func:`_map_ray`). ``sizes``: items each job yields, for the
     progress bar. ``torch_threads``: torch's thread count in each worker process (the
     caller's own setting is left alone in-process). Results come in completion order;
@@ -77,7 +104,7 @@ def map_jobs(work: Callable[[object], list], jobs: Sequence, workers: int, desc:
                 bar.update(size)
         else:
             init = (_set_torch_threads, (torch_threads,)) if torch_threads else (None, ())
-            with mp.get_context("spawn").Pool(workers, *init) as pool:
+            with pool_context(work).Pool(workers, *init) as pool:
                 for res in pool.imap_unordered(work, jobs):
                     rows += res
                     bar.update(len(res))

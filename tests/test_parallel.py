@@ -1,6 +1,9 @@
 """pipeline.parallel.map_jobs and model.predictions.map_segment_groups."""
 
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pandas as pd
 import torch
@@ -35,3 +38,37 @@ def test_segment_groups_come_back_in_segment_order_for_any_worker_count():
     expected = [(i, f"row{i}") for i in range(6)]
     assert map_segment_groups(_positions, seqs, 1, "test") == expected
     assert map_segment_groups(_positions, seqs, 2, "test", threads=1) == expected
+
+
+def _parent_pid(job: int) -> list[tuple[int, int]]:
+    return [(job, os.getppid())]
+
+
+def test_every_pool_of_a_process_forks_its_workers_from_one_server():
+    """The workers are children of the fork server (one per process, started by the first
+    pool), not of the caller: later pools skip the imports a spawned worker does itself."""
+    first = map_jobs(_parent_pid, [0, 1], 2, "test", "job", [1, 1])
+    second = map_jobs(_parent_pid, [2, 3], 2, "test", "job", [1, 1])
+    parents = {p for _, p in first + second}
+    assert len(parents) == 1 and os.getpid() not in parents
+
+
+def _parallel_sum(job: int) -> list[float]:
+    a = torch.ones(512, 512)
+    return [float((a @ a).sum())]
+
+
+def test_workers_run_parallel_torch_ops_after_the_caller_did():
+    """A worker forked straight from a caller whose OpenMP threads had run hangs in its first
+    parallel op; the fork server's workers do not (a subprocess, so a hang fails the test)."""
+    script = ("import torch\n"
+              "from pipeline.parallel import map_jobs\n"
+              "from tests.test_parallel import _parallel_sum\n"
+              "if __name__ == '__main__':\n"
+              "    torch.set_num_threads(2)\n"
+              "    a = torch.ones(1024, 1024); (a @ a).sum()\n"
+              "    print(map_jobs(_parallel_sum, [0, 1], 2, 'test', 'job', [1, 1], torch_threads=2))\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str([512.0 ** 3] * 2)
