@@ -27,16 +27,18 @@ system-deps test-system-deps:
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing >/dev/null; \
 	fi
 
-# torch first and pinned, by pip (which finds the CPU wheel on disk), so no dependency pulls a
-# CUDA build; the rest by uv (about 10x faster than pip here: docs/experiments.md), held to that
-# torch, with pip as the fallback where uv cannot reach an index; myosuite only for the GRAB
-# object meshes it ships, without its dependencies.
+# torch pinned and found by pip (this machine's CPU wheel on disk: pip's own configuration), so
+# no dependency pulls a CUDA build; uv installs it with everything else, about 9x faster than pip
+# (docs/experiments.md), with pip as the fallback where uv cannot reach an index; myosuite only
+# for the GRAB object meshes it ships, without its dependencies.
 UV := $(VENV)/bin/uv
+WHEELS := $(VENV)/wheels
 $(STAMP): pyproject.toml Makefile
 	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
-	$(PIP) install torch==2.13.0 uv==0.13.15 2>&1 | { grep -v "^WARNING: Location" || true; }
-	$(UV) pip install -q --python $(PY) -e '.[test]' torch==2.13.0 || \
-	  $(PIP) install -e '.[test]' 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(PIP) install uv==0.13.15 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(PIP) download --no-deps -d $(WHEELS) torch==2.13.0 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(UV) pip install -q --python $(PY) $(WHEELS)/torch-2.13.0*.whl -e '.[test]' || \
+	  { $(PIP) install torch==2.13.0 && $(PIP) install -e '.[test]'; } 2>&1 | { grep -v "^WARNING: Location" || true; }
 	$(UV) pip install -q --python $(PY) --no-deps myosuite==2.12.2 || \
 	  $(PIP) install --no-deps myosuite==2.12.2 2>&1 | { grep -v "^WARNING: Location" || true; }
 	$(PY) -c "import torch, open3d, fcl, trimesh, dvc, pandas, pyarrow, skimage, smplx, pipeline"

@@ -346,6 +346,13 @@ def cmd_bench_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_pools(args: argparse.Namespace) -> int:
+    from gears.bench.pools import run_pool_bench
+
+    run_pool_bench(pools=args.pools, workers=args.workers, repeats=args.repeats)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gears", description="GEARS hand-object interaction synthesis")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -501,6 +508,12 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--sphere-fill", type=float, default=0.5,
                     help="fraction of valid sphere points (near joints fill K, far ones are empty)")
     bt.set_defaults(func=cmd_bench_train)
+    bpo = bench.add_parser("pools", help="seconds to start the stages' process pools: the preloaded fork server "
+                                         "beside spawn")
+    bpo.add_argument("--pools", type=int, default=4, help="pools opened in a row by one process")
+    bpo.add_argument("--workers", type=int, default=2)
+    bpo.add_argument("--repeats", type=int, default=2)
+    bpo.set_defaults(func=cmd_bench_pools)
     return parser
 
 

@@ -60,8 +60,18 @@ def test_every_benchmark_is_a_gears_bench_command():
     from gears.cli import build_parser
 
     parser = build_parser()
-    for name in ("sensors", "metrics", "predict", "train"):
+    for name in ("sensors", "metrics", "predict", "train", "pools"):
         assert parser.parse_args(["bench", name]).func.__name__ == f"cmd_bench_{name}"
+
+
+def test_bench_pools_times_both_start_methods_for_every_pool(capsys):
+    from gears.bench.pools import run_pool_bench
+
+    runs = run_pool_bench(pools=2, workers=2, repeats=1)
+    assert set(runs) == {"spawn", "pipeline"}
+    assert all(len(r) == 1 and len(r[0]) == 2 and min(r[0]) > 0 for r in runs.values())
+    out = capsys.readouterr().out
+    assert "spawn / pipeline (all pools):" in out and out.count("first pool") == 2
 
 
 def test_bench_train_refuses_an_unknown_profile_in_one_line(open_hand_path, capsys, one_torch_thread):
