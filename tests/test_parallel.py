@@ -1,6 +1,7 @@
 """pipeline.parallel.map_jobs and model.predictions.map_segment_groups."""
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -68,7 +69,13 @@ def test_workers_run_parallel_torch_ops_after_the_caller_did():
               "    torch.set_num_threads(2)\n"
               "    a = torch.ones(1024, 1024); (a @ a).sum()\n"
               "    print(map_jobs(_parallel_sum, [0, 1], 2, 'test', 'job', [1, 1], torch_threads=2))\n")
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=180,
-                         cwd=Path(__file__).resolve().parents[1])
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == str([512.0 ** 3] * 2)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parents[1], start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=180)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)   # the hung workers with it
+        proc.communicate()
+        raise AssertionError("the pool's workers hung in a parallel torch op") from None
+    assert proc.returncode == 0, err
+    assert out.strip() == str([512.0 ** 3] * 2)
