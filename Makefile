@@ -32,15 +32,17 @@ system-deps test-system-deps:
 # (docs/experiments.md), with pip as the fallback where uv cannot reach an index; myosuite only
 # for the GRAB object meshes it ships, without its dependencies.
 UV := $(VENV)/bin/uv
+# pip's warnings about this machine's missing index folders, dropped from the output
+QUIET_LOCATIONS := 2>&1 | { grep -v "^WARNING: Location" || true; }
 WHEELS := $(VENV)/wheels
 $(STAMP): pyproject.toml Makefile
 	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
-	$(PIP) install uv==0.13.15 2>&1 | { grep -v "^WARNING: Location" || true; }
-	$(PIP) download --no-deps -d $(WHEELS) torch==2.13.0 2>&1 | { grep -v "^WARNING: Location" || true; }
+	$(PIP) install uv==0.13.15 $(QUIET_LOCATIONS)
+	$(PIP) download --no-deps -d $(WHEELS) torch==2.13.0 $(QUIET_LOCATIONS)
 	$(UV) pip install -q --python $(PY) $(WHEELS)/torch-2.13.0*.whl -e '.[test]' || \
-	  { $(PIP) install torch==2.13.0 && $(PIP) install -e '.[test]'; } 2>&1 | { grep -v "^WARNING: Location" || true; }
+	  { $(PIP) install torch==2.13.0 && $(PIP) install -e '.[test]'; } $(QUIET_LOCATIONS)
 	$(UV) pip install -q --python $(PY) --no-deps myosuite==2.12.2 || \
-	  $(PIP) install --no-deps myosuite==2.12.2 2>&1 | { grep -v "^WARNING: Location" || true; }
+	  $(PIP) install --no-deps myosuite==2.12.2 $(QUIET_LOCATIONS)
 	$(PY) -c "import torch, open3d, fcl, trimesh, dvc, pandas, pyarrow, skimage, smplx, pipeline"
 	@touch $(STAMP)
 
