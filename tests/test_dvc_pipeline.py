@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
 import pandas as pd
 import pytest
@@ -89,6 +90,24 @@ def _ran(repo) -> set[str]:
     return {s.addressing for s in repo.reproduce()} - {"data_sources"}
 
 
+def _stale(repo, dotted: str | None = None, value=None) -> set[str]:
+    """The stages DVC finds stale (but data_sources) and every stage after them in its graph.
+
+    With a param given, it is set, the stale stages read, and params.yaml put back as it was.
+    """
+    params = Path(repo.root_dir) / "params.yaml"
+    before = params.read_bytes()
+    if dotted is not None:
+        _set_param(Path(repo.root_dir), dotted, value)
+    try:
+        stale = set(repo.status()) - {"data_sources"}
+    finally:
+        params.write_bytes(before)
+    graph = repo.index.graph   # edges run from a stage to the stages it depends on
+    by_name = {stage.addressing: stage for stage in graph.nodes}
+    return stale | {after.addressing for name in stale for after in nx.ancestors(graph, by_name[name])}
+
+
 def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
     with Repo(str(repo_copy)) as repo:
         ran = repo.reproduce()
@@ -140,30 +159,34 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert set(frames["origin"]) == {"mocap", "obman"}
         assert json.loads((repo_copy / "metrics/cube.json").read_text())["frames"] > 0
         # training params re-run training only: train_disp alone, or the initializer and what
-        # sits on its joints; never frames, cube (and the sphere only after the initializer)
+        # sits on its joints; never frames, cube (and the sphere only after the initializer).
+        # One change is run for real: DVC runs what the graph puts after it, and the retrained
+        # model changes every output after it; the others are read off DVC's status and graph
+        # (the stages whose params changed, and everything after them), without running them
         _set_param(repo_copy, "train_disp.lr", 0.0021)
+        assert _stale(repo) == {"train_disp", *EVALUATION, SIZE}
         assert _ran(repo) == {"train_disp", *EVALUATION, SIZE}
-        _set_param(repo_copy, "train_init.lr", 0.0031)
-        assert _ran(repo) == {*TRAINING, *EVALUATION, SIZE}
-        _set_param(repo_copy, "sensor.sphere.k", 32)
-        assert _ran(repo) == {"sphere", "train_disp", *EVALUATION, SIZE}
+        assert _stale(repo, "train_init.lr", 0.0031) == {*TRAINING, *EVALUATION, SIZE}
+        assert _stale(repo, "sensor.sphere.k", 32) == {"sphere", "train_disp", *EVALUATION, SIZE}
         # a fitting weight re-runs the fit and the scores only
-        _set_param(repo_copy, "fit_mano.smooth", 0.2)
-        assert _ran(repo) == {"fit_mano", "evaluate", "tables", SIZE, *(f"fit_baseline@{m}" for m in METHODS)}
+        assert _stale(repo, "fit_mano.smooth", 0.2) == {"fit_mano", "evaluate", "tables", SIZE,
+                                                        *(f"fit_baseline@{m}" for m in METHODS)}
         # a baseline's training param re-runs its training and what follows, never its features
-        _set_param(repo_copy, "baselines.grip.lr", 0.002)
-        assert _ran(repo) == {"train_baseline@grip", "predict_baseline@grip", "fit_baseline@grip", "evaluate", "tables",
-                              SIZE}
-        # a cube param re-runs the cube and the training on it; a frames param the frames and what follows
+        assert _stale(repo, "baselines.grip.lr", 0.002) == {"train_baseline@grip", "predict_baseline@grip",
+                                                            "fit_baseline@grip", "evaluate", "tables", SIZE}
+        # a frames param re-runs the frames and what follows
+        assert _stale(repo, "frames.max_wrist_distance", 0.45) == {"frames", "cube", *TRAINING, *EVALUATION,
+                                                                   *BASELINES, SIZE}
+        # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist travel on it)
+        assert _stale(repo, "raw_mocap.release_fraction", 0.0) == {"raw_mocap", "obman_seqs", "frames", "cube",
+                                                                   *TRAINING, *EVALUATION, *BASELINES, SIZE}
+        assert repo.status() == {"data_sources": ["always changed"]}   # every param set back
+        # a cube param re-runs the cube and the training on it, not the baselines: they read only
+        # the cube stage's object samples, which the side does not change (DVC compares their
+        # hashes, so the cube is run for real before the stale stages are read)
         _set_param(repo_copy, "sensor.cube.side", 0.2)
-        assert _ran(repo) == {"cube", *TRAINING, *EVALUATION, SIZE}
-        _set_param(repo_copy, "frames.max_wrist_distance", 0.45)
-        assert _ran(repo) == {"frames", "cube", *TRAINING, *EVALUATION, *BASELINES, SIZE}
-        # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist
-        # travel on it); the cube only if the frames came out different (DVC compares hashes)
-        _set_param(repo_copy, "raw_mocap.release_fraction", 0.0)
-        assert ({"raw_mocap", "obman_seqs", "frames", SIZE} <= _ran(repo)
-                <= {"raw_mocap", "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION, *BASELINES, SIZE})
+        assert {s.addressing for s in repo.reproduce("cube", single_item=True)} == {"cube"}
+        assert _stale(repo) | {"cube"} == {"cube", *TRAINING, *EVALUATION, SIZE}
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()
