@@ -9,12 +9,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-import networkx as nx
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
 from dvc.repo import Repo
+from dvc.repo.graph import get_subgraph_of_nodes
 
 from gears.ablations import run_ablations
 from pipeline.hand.model_file import read_hand_model
@@ -85,13 +85,14 @@ def _set_param(repo_dir: Path, dotted: str, value) -> None:
     (repo_dir / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
 
 
-def _ran(repo) -> set[str]:
-    """The stages a repro ran, but data_sources (it always runs)."""
-    return {s.addressing for s in repo.reproduce()} - {"data_sources"}
+def _ran(repo, *targets: str, **options) -> set[str]:
+    """The stages a repro (of ``targets``, with ``options``) ran, but data_sources (it always runs)."""
+    return {s.addressing for s in repo.reproduce(*targets, **options)} - {"data_sources"}
 
 
 def _stale(repo, dotted: str | None = None, value=None) -> set[str]:
-    """The stages DVC finds stale (but data_sources) and every stage after them in its graph.
+    """The stages DVC finds stale (but data_sources) and every stage after them in its graph
+    (what ``dvc repro --downstream`` of them covers).
 
     With a param given, it is set, the stale stages read, and params.yaml put back as it was.
     """
@@ -103,9 +104,11 @@ def _stale(repo, dotted: str | None = None, value=None) -> set[str]:
         stale = set(repo.status()) - {"data_sources"}
     finally:
         params.write_bytes(before)
-    graph = repo.index.graph   # edges run from a stage to the stages it depends on
-    by_name = {stage.addressing: stage for stage in graph.nodes}
-    return stale | {after.addressing for name in stale for after in nx.ancestors(graph, by_name[name])}
+    if not stale:
+        return set()
+    graph = repo.index.graph
+    sources = [stage for stage in graph.nodes if stage.addressing in stale]
+    return {stage.addressing for stage in get_subgraph_of_nodes(graph, sources, downstream=True).nodes}
 
 
 def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
@@ -185,7 +188,7 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         # the cube stage's object samples, which the side does not change (DVC compares their
         # hashes, so the cube is run for real before the stale stages are read)
         _set_param(repo_copy, "sensor.cube.side", 0.2)
-        assert {s.addressing for s in repo.reproduce("cube", single_item=True)} == {"cube"}
+        assert _ran(repo, "cube", single_item=True) == {"cube"}
         assert _stale(repo) | {"cube"} == {"cube", *TRAINING, *EVALUATION, SIZE}
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
