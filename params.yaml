@@ -118,8 +118,8 @@ train_init:
   stride: 10               # non-overlapping: each frame once an epoch (paper: 15)
   threads: 2               # torch threads: both cores (1.3x faster than 1 when nothing else runs; docs/experiments.md)
   workers: 0               # DataLoader processes
-  cache_segments: 1024     # decoded segments kept in memory (~60 KB each here; all of the default
-                           # data's 565: reading them again each epoch took 13 of 33 s)
+  cache_segments: 1024     # segments kept in memory, their cube points built (~0.4 MB each here; all of
+                           # the default data's 556: reading them again each epoch took 13 of 33 s)
   device: auto             # auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
 
 init_joints:
@@ -150,7 +150,8 @@ train_disp:
   stride: 15
   threads: 2
   workers: 0
-  cache_segments: 1024     # decoded segments kept in memory (~650 KB each at k = 64: 370 MB for all 565)
+  cache_segments: 1024     # segments kept in memory, their sphere points built (~3.3 MB each at k = 64:
+                           # 1.8 GB for all 556; fewer than the segments builds each one again per window)
   device: auto             # auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
 
 # Inference on the held-out splits (stages predict -> fit_mano -> evaluate; also `gears predict`).

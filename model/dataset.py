@@ -3,10 +3,10 @@
 A window is ``window`` consecutive frames (default 30) of one segment; windows start every
 ``stride`` frames (default 15), plus one ending at the segment's last frame. Only the
 index (segment, row group, start) is held in memory; an item reads its segment's row group
-from the frames and cube files (and the sphere file when given), keeps the last few in a
-small per-instance cache, and rebuilds coordinates from the stored indices
-(:func:`pipeline.geometry.sensors.points_in_frame`). Peak memory is set by the object samples
-and the cache size, not by the dataset's size.
+from the frames and cube files (and the sphere file when given), rebuilds the coordinates of
+all its frames from the stored indices (:func:`pipeline.geometry.sensors.points_in_frame`),
+and keeps the last few segments so built in a per-instance cache. Peak memory is set by the
+object samples and the cache size, not by the dataset's size.
 
 An item (T = window, N = cube points, K = sphere points), float32 unless noted:
 ``traj`` (T,252); ``joints`` (T,21,3) ground truth in the wrist frame; ``cube`` (T,N,6)
@@ -49,9 +49,11 @@ class WindowDataset(Dataset):
     frames_dir, cube_dir: the frames and cube caches; sphere_dir: a sphere cache (optional;
     ``sphere_k`` its K); include_synthetic: keep the synthesized ObMan segments (origin
     ``obman``); cube_points: use only the first n of the stored cube samples (they are in
-    random order, so this is a random subset); cache_size: segments kept decoded per
+    random order, so this is a random subset); cache_size: segments kept built per
     instance (least recently used first out; a segment of T frames holds about
-    T x (4 cube_points + 1.4 KB) bytes, plus 21 x (4 K + 50) with a sphere cache);
+    T x (24 cube_points + 1.4 KB) bytes, plus T x 21 x (25 K + 50) with a sphere cache; a
+    cache smaller than the segments a training epoch draws from builds each segment again
+    for each of its windows);
     objects: keep only the segments of these objects (None: all); with_cube: False leaves
     the cube out of the items (the displacement network does not read it).
 
@@ -112,7 +114,7 @@ class WindowDataset(Dataset):
         data = {name: column_array(frames, name) for name in FRAME_COLS}
         if self.with_cube:
             cube_idx = column_array(sensors["cube"], "cube_idx", np.int32)
-            data["cube_idx"] = cube_idx[:, : self.cube_points].copy() if self.cube_points else cube_idx
+            data["cube_idx"] = cube_idx[:, : self.cube_points] if self.cube_points else cube_idx
             data["cube_valid"] = sensors["cube"].column("cube_valid").to_numpy(zero_copy_only=False)
         if self.sphere_dir is not None:
             sphere = sensors["sphere"]
@@ -121,9 +123,34 @@ class WindowDataset(Dataset):
             data["sensor_joints"] = column_array(sphere, "sensor_joints").reshape(n, 21, 3)
             data["sensor_rot"] = column_array(sphere, "sensor_rot").reshape(n, 21, 3, 3)
         data["object"], data["mirrored"] = str(seq["object"]), bool(seq["mirrored"])
+        data = self._sensor_points(data)
         self._cache[i] = data
         while len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
+        return data
+
+    def _sensor_points(self, data: dict) -> dict:
+        """The segment's sensor points in their frames, built once for all its frames (the
+        windows of an epoch overlap, and every epoch reads them again): ``cube`` (T,N,6),
+        ``sphere`` (T,21,K,6) float32 and ``sphere_mask``; the indices are dropped."""
+        pts, nrm = self._samples[data["object"]]
+        if data["mirrored"]:
+            pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
+        n = len(data["traj"])
+        wrist_rot = data["wrist_rot"].reshape(n, 3, 3)
+        wrist_pos = data["wrist_pos"]
+        obj_rot = data["object_rot"].reshape(n, 3, 3)
+        obj_t = data["object_transl"]
+        if self.with_cube:
+            idx = np.where(data["cube_valid"][:, None], data.pop("cube_idx"), -1)
+            data["cube"] = points_in_frame(pts, nrm, idx, obj_rot, obj_t, wrist_rot, wrist_pos).astype(np.float32)
+        if self.sphere_dir is not None:
+            sj, sr = data["sensor_joints"], data.pop("sensor_rot")
+            frame_rot = wrist_rot[:, None] @ sr                                        # (T,21,3,3) world
+            frame_pos = wrist_pos[:, None] + np.einsum("tij,tkj->tki", wrist_rot, sj)
+            sidx = data.pop("sphere_idx")
+            data["sphere"] = points_in_frame(pts, nrm, sidx, obj_rot, obj_t, frame_rot, frame_pos).astype(np.float32)
+            data["sphere_mask"] = sidx >= 0
         return data
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
@@ -140,31 +167,13 @@ class WindowDataset(Dataset):
             raise ValueError(f"frames {start}..{start + length} outside segment {self.sequences['sequence'].iloc[i]} "
                              f"of {n} frames")
         sl = slice(start, start + length)
-        t = length
-        pts, nrm = self._samples[d["object"]]
-        if d["mirrored"]:
-            pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
-        wrist_rot = d["wrist_rot"][sl].reshape(t, 3, 3)
-        wrist_pos = d["wrist_pos"][sl]
-        obj_rot = d["object_rot"][sl].reshape(t, 3, 3)
-        obj_t = d["object_transl"][sl]
         out = {"traj": torch.from_numpy(d["traj"][sl].copy()),
-               "joints": torch.from_numpy(d["joints_local"][sl].reshape(t, 21, 3).copy())}
+               "joints": torch.from_numpy(d["joints_local"][sl].reshape(length, 21, 3).copy())}
         if self.with_cube:
-            idx = d["cube_idx"][sl]
-            valid = d["cube_valid"][sl]
-            idx = np.where(valid[:, None], idx, -1)
-            out["cube"] = torch.from_numpy(points_in_frame(pts, nrm, idx, obj_rot, obj_t, wrist_rot, wrist_pos)
-                                           .astype(np.float32))
-            out["cube_valid"] = torch.from_numpy(valid.copy())
+            out["cube"] = torch.from_numpy(d["cube"][sl].copy())
+            out["cube_valid"] = torch.from_numpy(d["cube_valid"][sl].copy())
         if self.sphere_dir is not None:
-            sj = d["sensor_joints"][sl]
-            sr = d["sensor_rot"][sl]
-            frame_rot = wrist_rot[:, None] @ sr                                        # (T,21,3,3) world
-            frame_pos = wrist_pos[:, None] + np.einsum("tij,tkj->tki", wrist_rot, sj)
-            sidx = d["sphere_idx"][sl]
-            out["init_joints"] = torch.from_numpy(sj.copy())
-            out["sphere"] = torch.from_numpy(points_in_frame(pts, nrm, sidx, obj_rot, obj_t, frame_rot, frame_pos)
-                                             .astype(np.float32))
-            out["sphere_mask"] = torch.from_numpy(sidx >= 0)
+            out["init_joints"] = torch.from_numpy(d["sensor_joints"][sl].copy())
+            out["sphere"] = torch.from_numpy(d["sphere"][sl].copy())
+            out["sphere_mask"] = torch.from_numpy(d["sphere_mask"][sl].copy())
         return out

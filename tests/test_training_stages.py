@@ -22,10 +22,14 @@ from model.init_joints import (InitJointsParams, NoiseModel, add_noise, ar1_nois
 from model.model_inputs import TRAJECTORY_FEATURE, CubeInputs, file_sha256
 from model.model_io import load_model
 from model.training import DispTrainParams, InitTrainParams, train_disp_net, train_init_net
-from pipeline.data.feature_cache import check_schema, column_array, read_sequences
+from pipeline.data.feature_cache import (check_schema, column_array, read_object_samples, read_row_group,
+                                         read_sequences)
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
-from pipeline.data.sensor_cache import CubeParams, SphereParams, build_cube, build_sphere, joint_frames
+from pipeline.data.sensor_cache import (CubeParams, SphereParams, build_cube, build_sphere, joint_frames,
+                                        unpack_sphere)
+from pipeline.geometry.mirror import MIRROR
+from pipeline.geometry.sensors import points_in_frame
 from pipeline.hand.layer import HandModel
 from pipeline.params import dataclass_params, load_params
 
@@ -211,6 +215,42 @@ def test_sphere_points_lie_within_the_radius_of_the_init_joints(trained, open_ha
     frames = int(ds.sequences["frames"].sum())
     size = sum(f.stat().st_size for f in (trained / "data/sphere").rglob("part-0.parquet"))
     assert size / frames < 21 * k * 2 + 1500     # at most 2 bytes per stored index, plus the joints and frames
+
+
+def test_each_window_holds_the_sensor_points_of_its_own_frames(trained):
+    """The dataset builds a segment's sensor points once and slices windows out of them: each
+    window equals the points rebuilt from its own frames' cached indices alone."""
+    frames_dir, cube_dir, sphere_dir = (trained / "data" / d for d in ("frames", "cube", "sphere"))
+    ds = WindowDataset(frames_dir, cube_dir, ("train", "val"), window=20, stride=7, cube_points=48,
+                       sphere_dir=sphere_dir)
+    samples = read_object_samples(cube_dir / "objects.parquet")
+    assert ds.sequences["mirrored"].any() and (~ds.sequences["mirrored"]).any()
+    for item_no in np.linspace(0, len(ds) - 1, 12).astype(int):
+        i, start = (int(v) for v in ds.windows[item_no])
+        seq = ds.sequences.iloc[i]
+        rows = slice(start, start + 20)
+        frames = read_row_group(frames_dir / seq["file"], int(seq["row_group"]))
+        get = lambda table, name, shape: column_array(table, name)[rows].reshape((20,) + shape)  # noqa: E731
+        cube = read_row_group(cube_dir / seq["file"], int(seq["row_group"]))
+        sphere = read_row_group(sphere_dir / seq["file"], int(seq["row_group"]))
+        pts, nrm = (a.astype(np.float32) for a in samples[seq["object"]])
+        if seq["mirrored"]:
+            pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
+        wrist_rot, wrist_pos = get(frames, "wrist_rot", (3, 3)), get(frames, "wrist_pos", (3,))
+        obj_rot, obj_t = get(frames, "object_rot", (3, 3)), get(frames, "object_transl", (3,))
+        valid = cube.column("cube_valid").to_numpy(zero_copy_only=False)[rows]
+        cube_idx = np.where(valid[:, None], column_array(cube, "cube_idx", np.int32)[rows, :48], -1)
+        sphere_idx = unpack_sphere(sphere, ds.sphere_k)[0][rows].astype(np.int32)
+        sj, sr = get(sphere, "sensor_joints", (21, 3)), get(sphere, "sensor_rot", (21, 3, 3))
+        item = ds[int(item_no)]
+        np.testing.assert_array_equal(item["cube"].numpy(),
+                                      points_in_frame(pts, nrm, cube_idx, obj_rot, obj_t, wrist_rot, wrist_pos))
+        np.testing.assert_array_equal(item["sphere"].numpy(), points_in_frame(
+            pts, nrm, sphere_idx, obj_rot, obj_t, wrist_rot[:, None] @ sr,
+            wrist_pos[:, None] + np.einsum("tij,tkj->tki", wrist_rot, sj)))
+        np.testing.assert_array_equal(item["sphere_mask"].numpy(), sphere_idx >= 0)
+        np.testing.assert_array_equal(item["init_joints"].numpy(), sj)
+        np.testing.assert_array_equal(item["cube_valid"].numpy(), valid)
 
 
 def test_sphere_cache_is_the_same_for_one_and_two_workers(trained, tmp_path, open_hand):
