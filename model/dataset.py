@@ -110,47 +110,31 @@ class WindowDataset(Dataset):
             if len(t) != len(frames) or t.column("sequence")[0].as_py() != seq["sequence"]:
                 raise CacheError(f"{file}: row group {rg} of the sensor cache does not match the frames "
                                  f"(rerun the stages after frames)")
+        # the sensor points of all the segment's frames, built once (the windows of an epoch
+        # overlap, and every epoch reads them again); the indices are not kept
         n = len(frames)
         data = {name: column_array(frames, name) for name in FRAME_COLS}
+        pts, nrm = self._samples[str(seq["object"])]
+        if seq["mirrored"]:
+            pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
+        wrist_rot, wrist_pos = data["wrist_rot"].reshape(n, 3, 3), data["wrist_pos"]
+        obj_rot, obj_t = data["object_rot"].reshape(n, 3, 3), data["object_transl"]
         if self.with_cube:
-            cube_idx = column_array(sensors["cube"], "cube_idx", np.int32)
-            data["cube_idx"] = cube_idx[:, : self.cube_points] if self.cube_points else cube_idx
+            cube_idx = column_array(sensors["cube"], "cube_idx", np.int32)[:, : self.cube_points or None]
             data["cube_valid"] = sensors["cube"].column("cube_valid").to_numpy(zero_copy_only=False)
+            idx = np.where(data["cube_valid"][:, None], cube_idx, -1)
+            data["cube"] = points_in_frame(pts, nrm, idx, obj_rot, obj_t, wrist_rot, wrist_pos).astype(np.float32)
         if self.sphere_dir is not None:
             sphere = sensors["sphere"]
-            sphere_idx, data["sphere_count"] = unpack_sphere(sphere, self.sphere_k)
-            data["sphere_idx"] = sphere_idx.astype(np.int32)
-            data["sensor_joints"] = column_array(sphere, "sensor_joints").reshape(n, 21, 3)
-            data["sensor_rot"] = column_array(sphere, "sensor_rot").reshape(n, 21, 3, 3)
-        data["object"], data["mirrored"] = str(seq["object"]), bool(seq["mirrored"])
-        data = self._sensor_points(data)
+            sidx = unpack_sphere(sphere, self.sphere_k)[0].astype(np.int32)
+            sj = data["sensor_joints"] = column_array(sphere, "sensor_joints").reshape(n, 21, 3)
+            frame_rot = wrist_rot[:, None] @ column_array(sphere, "sensor_rot").reshape(n, 21, 3, 3)  # (T,21,3,3) world
+            frame_pos = wrist_pos[:, None] + np.einsum("tij,tkj->tki", wrist_rot, sj)
+            data["sphere"] = points_in_frame(pts, nrm, sidx, obj_rot, obj_t, frame_rot, frame_pos).astype(np.float32)
+            data["sphere_mask"] = sidx >= 0
         self._cache[i] = data
         while len(self._cache) > self.cache_size:
             self._cache.popitem(last=False)
-        return data
-
-    def _sensor_points(self, data: dict) -> dict:
-        """The segment's sensor points in their frames, built once for all its frames (the
-        windows of an epoch overlap, and every epoch reads them again): ``cube`` (T,N,6),
-        ``sphere`` (T,21,K,6) float32 and ``sphere_mask``; the indices are dropped."""
-        pts, nrm = self._samples[data["object"]]
-        if data["mirrored"]:
-            pts, nrm = pts * MIRROR.astype(np.float32), nrm * MIRROR.astype(np.float32)
-        n = len(data["traj"])
-        wrist_rot = data["wrist_rot"].reshape(n, 3, 3)
-        wrist_pos = data["wrist_pos"]
-        obj_rot = data["object_rot"].reshape(n, 3, 3)
-        obj_t = data["object_transl"]
-        if self.with_cube:
-            idx = np.where(data["cube_valid"][:, None], data.pop("cube_idx"), -1)
-            data["cube"] = points_in_frame(pts, nrm, idx, obj_rot, obj_t, wrist_rot, wrist_pos).astype(np.float32)
-        if self.sphere_dir is not None:
-            sj, sr = data["sensor_joints"], data.pop("sensor_rot")
-            frame_rot = wrist_rot[:, None] @ sr                                        # (T,21,3,3) world
-            frame_pos = wrist_pos[:, None] + np.einsum("tij,tkj->tki", wrist_rot, sj)
-            sidx = data.pop("sphere_idx")
-            data["sphere"] = points_in_frame(pts, nrm, sidx, obj_rot, obj_t, frame_rot, frame_pos).astype(np.float32)
-            data["sphere_mask"] = sidx >= 0
         return data
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
