@@ -28,6 +28,7 @@ from pipeline.data.feature_cache import (CacheError, check_schema, column_array,
                                          read_sequences)
 from pipeline.data.sensor_cache import unpack_sphere
 from pipeline.geometry.mirror import MIRROR
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.sensors import points_in_frame
 
 FRAME_COLS = ["traj", "joints_local", "wrist_pos", "wrist_rot", "object_rot", "object_transl"]
@@ -129,7 +130,7 @@ class WindowDataset(Dataset):
             sidx = unpack_sphere(sphere, self.sphere_k)[0].astype(np.int32)
             sj = data["sensor_joints"] = column_array(sphere, "sensor_joints").reshape(n, 21, 3)
             frame_rot = wrist_rot[:, None] @ column_array(sphere, "sensor_rot").reshape(n, 21, 3, 3)  # (T,21,3,3) world
-            frame_pos = wrist_pos[:, None] + np.einsum("tij,tkj->tki", wrist_rot, sj)
+            frame_pos = wrist_to_world(sj, wrist_pos, wrist_rot)
             data["sphere"] = points_in_frame(pts, nrm, sidx, obj_rot, obj_t, frame_rot, frame_pos).astype(np.float32)
             data["sphere_mask"] = sidx >= 0
         self._cache[i] = data

@@ -40,11 +40,12 @@ from model.baseline import mean_pose_parameters
 from model.inference_params import FitParams
 from model.model_inputs import ModelSettingsError, check_cube_cache, file_sha256
 from model.predictor import GearsPredictor, fit_hand
-from model.sensor_inputs import Scene, to_world
+from model.sensor_inputs import Scene
 from pipeline.data.feature_cache import (CacheError, check_schema, column_array, fixed_list, read_object_samples,
                                          read_row_group, read_sequences, write_row_groups)
 from pipeline.data.mesh_file import read_mesh
 from pipeline.geometry.mirror import MIRROR, mirrored_mesh
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.sensors import ObjectPoints, points_in_frame
 from pipeline.hand.layer import HandModel
 from pipeline.parallel import ParallelParams, map_jobs
@@ -157,7 +158,7 @@ def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: s
                                           cube=(seg.cube, seg.cube_valid))
         row = {"sequence": seg.name, "object": obj_name, "frames": len(seg.traj)}
         for variant, local in (("full", joints.full), ("init_only", joints.init)):
-            tables.append(variant_rows(variant, seg.name, {"joints": to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))
+            tables.append(variant_rows(variant, seg.name, {"joints": wrist_to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))
             error = np.linalg.norm(local - seg.joints_local, axis=-1)
             row[f"{variant}_mpjpe_mm"] = float(error.mean() * 1e3)
             row[f"{variant}_mpjpe20_mm"] = float(error[:, 1:].mean() * 1e3)

@@ -41,12 +41,13 @@ from model.inference_params import FitParams, InferenceParams
 from model.init_net import JointInitNet
 from model.model_inputs import SensorSettings
 from model.network_runners import NetworkJoints, run_disp_net, run_init_net
-from model.sensor_inputs import Scene, canonical_scene, cube_input, sphere_input, to_world
+from model.sensor_inputs import Scene, canonical_scene, cube_input, sphere_input
 from model.trajectory import Trajectory
 from pipeline.data.frames import sequence_seed
 from pipeline.data.sensor_cache import sample_object
 from pipeline.geometry.mirror import MIRROR, mirrored_mesh
 from pipeline.geometry.object_field import ObjectField
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.resample import lerp_frames, resample_weights, slerp_axis_angle
 from pipeline.geometry.rotations import mirror_axis_angle
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints
@@ -147,10 +148,10 @@ class GearsPredictor:
                                            scene.object_transl, mirrored=mirrored)
         feature = trajectory_features(scene.wrist_pos, scene.wrist_rot, nearest)
         joints = self.network_joints(obj, scene, feature, name)
-        target = to_world(joints.full, scene.wrist_pos, scene.wrist_rot)
+        target = wrist_to_world(joints.full, scene.wrist_pos, scene.wrist_rot)
         track = ObjectTrack.from_mesh(mirrored_mesh(mesh) if mirrored else mesh, scene.object_rot, scene.object_transl)
         fit = fit_hand(self.hand, target, self.params.fit, track)
-        return self._at_input_rate(fit, target, to_world(joints.init, scene.wrist_pos, scene.wrist_rot), traj)
+        return self._at_input_rate(fit, target, wrist_to_world(joints.init, scene.wrist_pos, scene.wrist_rot), traj)
 
     def _at_input_rate(self, fit: FitResult, target: np.ndarray, init: np.ndarray, traj: Trajectory) -> Prediction:
         n = len(target)

@@ -15,6 +15,7 @@ import numpy as np
 from model.trajectory import Trajectory
 from pipeline.data.sensor_cache import joint_frames, sphere_indices
 from pipeline.geometry.mirror import MIRROR
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.resample import lerp_frames, resample_weights, slerp_matrices
 from pipeline.geometry.rotations import axis_angle_to_matrix, mirror_matrix
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, points_in_frame
@@ -44,11 +45,6 @@ def canonical_scene(traj: Trajectory, fps: float) -> Scene:
     return Scene(wrist_pos, wrist_rot, object_rot, object_transl)
 
 
-def to_world(joints_local: np.ndarray, wrist_pos: np.ndarray, wrist_rot: np.ndarray) -> np.ndarray:
-    """Wrist-frame points (T,J,3) -> world ``R_w p + w``; wrist_pos (T,3), wrist_rot (T,3,3)."""
-    return np.einsum("tij,tkj->tki", wrist_rot, joints_local) + wrist_pos[:, None]
-
-
 def cube_input(obj: ObjectPoints, scene: Scene, spec: CubeSpec, rng: np.random.Generator
                ) -> tuple[np.ndarray, np.ndarray]:
     """The initializer's cube input: points + normals (T,N,6) float32 in the wrist frame
@@ -71,7 +67,7 @@ def sphere_input(obj: ObjectPoints, joints_local: np.ndarray, scene: Scene, temp
                             scene.object_transl, radius, k, rng)
     rot = joint_frames(joints_local, template)                                     # (T,21,3,3) wrist frame
     frame_rot = scene.wrist_rot[:, None] @ rot
-    frame_pos = to_world(joints_local, scene.wrist_pos, scene.wrist_rot)
+    frame_pos = wrist_to_world(joints_local, scene.wrist_pos, scene.wrist_rot)
     pts, nrm = obj.points.astype(np.float32), obj.normals.astype(np.float32)
     sphere = points_in_frame(pts, nrm, idx, scene.object_rot, scene.object_transl, frame_rot, frame_pos)
     return sphere.astype(np.float32), idx >= 0

@@ -132,6 +132,19 @@ def _resume_key(config: TrainConfig, model: nn.Module, data_tag: str | None = No
             "code": code_fingerprint()}
 
 
+# The keys of an epoch's record in the history, as the loop in :func:`train` writes them.
+EPOCH_KEYS = ("epoch", "train/loss", "lr", "val/loss")
+
+
+def _resumed_history(history: list[dict]) -> list[dict]:
+    """A checkpoint's history rebuilt on the loop's own key objects (the literals of this
+    module are one object each). Pickle writes equal strings once only when they are one
+    object, so a record holding the history as read back (new string objects) would pickle
+    to other bytes, and DVC see another model file, than an uninterrupted run's."""
+    keys = {k: k for k in EPOCH_KEYS}
+    return [{keys.get(k, k): v for k, v in epoch.items()} for epoch in history]
+
+
 def _load_checkpoint(path: Path) -> dict:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
@@ -237,7 +250,7 @@ def train(model: nn.Module, dataset: Dataset, loss_fn: LossFn, config: TrainConf
         scheduler.load_state_dict(ckpt["scheduler"])
         ranks = ckpt.get("rank_rng")
         _set_rng_state(ranks[world.rank] if ranks and len(ranks) == world.size else ckpt["rng"], generator)
-        start, history = ckpt["epoch"] + 1, list(ckpt["history"])
+        start, history = ckpt["epoch"] + 1, _resumed_history(ckpt["history"])
         best = ckpt.get("best")
         log.info("resuming %s after epoch %d", ckpt_path, ckpt["epoch"])
     net = model if not world.distributed else _ddp(model, device)

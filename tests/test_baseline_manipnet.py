@@ -18,7 +18,8 @@ from model.baselines.manipnet.features import (SurfaceProbe, ambient_sensor, cha
                                                hand_geometry, pose_sensors, skin_vertices, trajectory_features)
 from model.baselines.manipnet.net import ManipNet
 from model.predictions import SegmentData
-from model.sensor_inputs import Scene, to_world
+from model.sensor_inputs import Scene
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from pipeline.geometry.sensors import ObjectPoints
 from pipeline.hand.layer import HandModel
@@ -215,5 +216,5 @@ def test_tiny_end_to_end(hand, tmp_path, one_torch_thread):
     np.testing.assert_allclose(joints[:, 0], val.data.scene.wrist_pos, atol=1e-9)
     local = np.einsum("tji,tkj->tki", val.data.scene.wrist_rot, joints - joints[:, :1])
     assert 0.05 < np.linalg.norm(local, axis=-1).max() < 0.3
-    truth = to_world(val.data.joints_local, val.data.scene.wrist_pos, val.data.scene.wrist_rot)
+    truth = wrist_to_world(val.data.joints_local, val.data.scene.wrist_pos, val.data.scene.wrist_rot)
     assert np.linalg.norm(joints - truth, axis=-1).mean() < 0.05

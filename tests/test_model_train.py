@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import shutil
 
 import pytest
@@ -13,7 +14,7 @@ from torch.utils.data import Dataset
 from model.disp_net import JointDisplacementNet, template_joints
 from model.init_net import JointInitNet
 from model.losses import disp_batch_loss, init_batch_loss
-from model.model_io import load_model, save_model
+from model.model_io import load_model, save_model, torch_bytes
 from model.train import TrainConfig, seed_everything, train
 from pipeline.hand.layer import HandModel
 from tests.oracle_models import oracle_inputs
@@ -112,6 +113,36 @@ def test_resume_after_interruption_is_bit_identical(tmp_path, open_hand_path):
     # and the model file the caller writes holds them
     loaded = load_model(save_model(resumed.model, tmp_path / "init.pt", oracle_inputs(resumed.model, open_hand_path))).net
     assert all(torch.equal(a, b) for a, b in zip(_weights(loaded), _weights(reference.model)))
+
+
+def test_a_resumed_run_writes_the_bytes_of_an_uninterrupted_one(tmp_path):
+    """A baseline's model file holds its settings and epoch history: resumed from a killed
+    run's checkpoint, or from a finished one, the history must pickle to the same bytes (the
+    same DVC hash) as the uninterrupted run's, not only compare equal. Pickle writes equal
+    strings once only when they are one object, and a history read back from a checkpoint
+    holds new string objects."""
+    config = TrainConfig(epochs=3, batch_size=2, lr=1e-3, t0=3)
+    data, val = WindowSet(6, seed=1), WindowSet(2, seed=2)
+
+    def record(result):  # what save_baseline writes, weights aside
+        return torch_bytes({"settings": dataclasses.asdict(config), "history": result.history})
+
+    reference = record(train(_init_net(), data, init_batch_loss, config, tmp_path / "ref", val_dataset=val,
+                             progress=False))
+    calls = {"n": 0}
+
+    def dies_in_epoch_1(model, batch):
+        calls["n"] += 1
+        if calls["n"] == 6:  # 3 batches + 1 validation batch per epoch: epoch 1, batch 2
+            raise RuntimeError("killed")
+        return init_batch_loss(model, batch)
+
+    with pytest.raises(RuntimeError, match="killed"):
+        train(_init_net(), data, dies_in_epoch_1, config, tmp_path / "run", val_dataset=val, progress=False)
+    resumed = train(_init_net(), data, init_batch_loss, config, tmp_path / "run", val_dataset=val, progress=False)
+    assert record(resumed) == reference
+    finished = train(_init_net(), data, init_batch_loss, config, tmp_path / "run", val_dataset=val, progress=False)
+    assert record(finished) == reference
 
 
 def test_training_longer_continues_the_run(tmp_path):

@@ -18,7 +18,7 @@ from pipeline.errors import UserError
 from pipeline.geometry.kabsch import kabsch_rotation, rigid_motion
 from pipeline.geometry.mirror import MIRROR, mirrored_mesh
 from pipeline.geometry.object_field import ObjectField
-from pipeline.geometry.object_frame import to_object_frame
+from pipeline.geometry.object_frame import to_object_frame, wrist_to_world
 from pipeline.geometry.rotations import axis_angle_to_matrix
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor
 
@@ -117,6 +117,20 @@ def test_to_object_frame_inverts_the_object_pose():
     world = np.einsum("tij,tnj->tni", rot, local) + t[:, None]
     np.testing.assert_allclose(to_object_frame(world, rot, t), local, atol=1e-12)
     np.testing.assert_allclose(to_object_frame(world[:, 0], rot, t), local[:, 0], atol=1e-12)   # (T,3)
+
+
+def test_wrist_to_world_on_a_known_pose_and_inverting_the_wrist_coordinates():
+    # a quarter turn about z, the wrist at (1, 2, 3): the wrist's x axis points along world y
+    rot = np.array([[[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]])
+    pos = np.array([[1.0, 2.0, 3.0]])
+    local = np.array([[[1.0, 0.0, 0.0], [0.0, 0.0, 0.5]]])
+    np.testing.assert_allclose(wrist_to_world(local, pos, rot), [[[1.0, 3.0, 3.0], [1.0, 2.0, 3.5]]], atol=1e-15)
+    # the inverse of the wrist coordinates R^T (x - w) the sensors use, on random poses
+    rng = np.random.default_rng(3)
+    rots, w = _poses(rng, 4)
+    x = rng.normal(size=(4, 21, 3))
+    back = wrist_to_world(np.einsum("tji,tkj->tki", rots, x - w[:, None]), w, rots)
+    np.testing.assert_allclose(back, x, atol=1e-12)
 
 
 def test_to_object_frame_is_bit_identical_to_the_old_matmul_and_torch_forms():

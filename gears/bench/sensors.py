@@ -29,6 +29,7 @@ from pipeline.data.frames import sequence_seed
 from pipeline.data.mesh_file import read_mesh
 from pipeline.data.sensor_cache import joint_frames, sphere_indices, sphere_table
 from pipeline.geometry.mirror import MIRROR, mirrored_mesh
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, points_in_frame
 from pipeline.hand.layer import load_hand_model
 
@@ -141,7 +142,7 @@ def run_sensor_bench(frames_dir: str | Path = "data/frames", cube_dir: str | Pat
         points_in_frame(p32, n32, np.where(valid[:, None], cube_idx, -1), a["object_rot"],
                         a["object_transl"], a["wrist_rot"], a["wrist_pos"])
         frame_rot = a["wrist_rot"][:, None] @ rot
-        frame_pos = a["wrist_pos"][:, None] + np.einsum("tij,tkj->tki", a["wrist_rot"], a["joints"])
+        frame_pos = wrist_to_world(a["joints"], a["wrist_pos"], a["wrist_rot"])
         points_in_frame(p32, n32, s_idx, a["object_rot"], a["object_transl"], frame_rot, frame_pos)
     rebuilt = time.perf_counter() - start
 

@@ -20,8 +20,8 @@ from model.baselines import method_module
 from model.baselines.common import features_table, feature_settings, segment_scenes, write_features, FeatureFile
 from model.model_inputs import file_sha256
 from model.predictions import map_segment_groups, split_sequences, variant_rows
-from model.sensor_inputs import to_world
 from pipeline.data.feature_cache import CacheError, write_row_groups
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import ParallelParams
 
@@ -81,7 +81,7 @@ def predict_split(method: str, model, p, hand_path: str | Path, frames_dir: str 
         if joints.shape != (scene.num_frames, 21, 3) or not np.isfinite(joints).all():
             raise ValueError(f"{method}: predicted joints of {scene.name} are not finite (T,21,3), got {joints.shape}")
         s = scene.data.scene
-        truth = to_world(scene.data.joints_local, s.wrist_pos, s.wrist_rot)
+        truth = wrist_to_world(scene.data.joints_local, s.wrist_pos, s.wrist_rot)
         tables.append(variant_rows(method, scene.name, {"joints": joints}))
         stats.append({"sequence": scene.name, "object": str(scene.seq["object"]), "frames": scene.num_frames,
                       "mpjpe_mm": float(np.linalg.norm(joints - truth, axis=-1).mean() * 1e3)})

@@ -32,7 +32,7 @@ from pipeline.data.feature_cache import (CacheError, check_schema, column_array,
 from pipeline.data.frames import sequence_seed
 from pipeline.data.mesh_file import read_mesh
 from pipeline.data.objects import surface_sample
-from pipeline.geometry.object_frame import to_object_frame
+from pipeline.geometry.object_frame import to_object_frame, wrist_to_world
 from pipeline.geometry.sensors import CubeSpec, ObjectPoints, cube_sensor, sphere_sensor
 from pipeline.hand.ik import analytic_ik
 from pipeline.hand.layer import load_hand_model
@@ -170,7 +170,7 @@ def sphere_indices(obj: ObjectPoints, joints_local: np.ndarray, wrist_pos: np.nd
                    object_rot: np.ndarray, object_transl: np.ndarray, radius: float, k: int,
                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Sphere sensor at joints given in the wrist frame (T,21,3): indices (T,21,k), counts (T,21)."""
-    world = np.einsum("tij,tkj->tki", wrist_rot, joints_local) + wrist_pos[:, None]
+    world = wrist_to_world(joints_local, wrist_pos, wrist_rot)
     return sphere_sensor(obj, to_object_frame(world, object_rot, object_transl), radius, k, rng)
 
 

@@ -35,6 +35,7 @@ from model.baselines.grip.features import (FPS, farthest_point_order, future_win
 from model.baselines.grip.net import GripNet, HandSubset, pose_matrices
 from model.train import TrainConfig, seed_everything
 from model.train import train as train_loop
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.rotations import axis_angle_to_matrix, matrix_to_rotation_6d
 from pipeline.geometry.sensors import ObjectPoints
 from pipeline.hand.layer import HandModel
@@ -316,4 +317,4 @@ def predict(model: GripNet, scene: SegmentScene, features: dict[str, np.ndarray]
     with torch.no_grad():
         local = HandSubset.of(hand, hand.tip_vertex_ids.numpy()).joints(pose_matrices(model.rnet(pose, near)))
     s = scene.data.scene
-    return np.einsum("tij,tkj->tki", s.wrist_rot, local.double().numpy()) + s.wrist_pos[:, None]
+    return wrist_to_world(local.double().numpy(), s.wrist_pos, s.wrist_rot)

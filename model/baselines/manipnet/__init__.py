@@ -32,9 +32,9 @@ from torch.utils.data import Dataset
 from model.baselines.manipnet.features import (SurfaceProbe, future_frames, grid_centres, hand_geometry,
                                                ambient_sensor, pose_features, pose_sensors, trajectory_features)
 from model.baselines.manipnet.net import ManipNet
-from model.sensor_inputs import to_world
 from model.train import TrainConfig, seed_everything
 from model.train import train as train_loop
+from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.geometry.rotations import matrix_to_rotation_6d, rotation_6d_to_matrix
 
 
@@ -260,4 +260,4 @@ def _rollout(model: ManipNet, scene, features: dict[str, np.ndarray], hand, p: P
         out[t] = joints
         if t + 1 < t_total:
             joints, rot = step(t, joints, rot)
-    return to_world(out, s.wrist_pos, s.wrist_rot)
+    return wrist_to_world(out, s.wrist_pos, s.wrist_rot)
