@@ -87,21 +87,26 @@ def _read_tsv(path):
         return list(csv.DictReader(fh, delimiter="\t"))
 
 
+def _killed_at_call(n: int):
+    """init_batch_loss that raises ("killed") at its n-th call, as a run killed there."""
+    calls = {"n": 0}
+
+    def loss(model, batch):
+        calls["n"] += 1
+        if calls["n"] == n:
+            raise RuntimeError("killed")
+        return init_batch_loss(model, batch)
+
+    return loss
+
+
 def test_resume_after_interruption_is_bit_identical(tmp_path, open_hand_path):
     config = TrainConfig(epochs=4, batch_size=2, lr=1e-3, t0=2, eta_min=1e-4)
     data, val = WindowSet(6, seed=1), WindowSet(2, seed=2)
     reference = train(_init_net(), data, init_batch_loss, config, tmp_path / "ref", val_dataset=val, progress=False)
 
-    calls = {"n": 0}
-
-    def dies_in_epoch_2(model, batch):
-        calls["n"] += 1
-        if calls["n"] == 10:  # 3 batches + 1 validation batch per epoch: epoch 2, batch 2
-            raise RuntimeError("killed")
-        return init_batch_loss(model, batch)
-
-    with pytest.raises(RuntimeError, match="killed"):
-        train(_init_net(), data, dies_in_epoch_2, config, tmp_path / "run", val_dataset=val, progress=False)
+    with pytest.raises(RuntimeError, match="killed"):  # 3 batches + 1 validation batch per epoch: epoch 2, batch 2
+        train(_init_net(), data, _killed_at_call(10), config, tmp_path / "run", val_dataset=val, progress=False)
     torch.manual_seed(1234)  # a new process: other global RNG state, other initial weights
     resumed = train(_init_net(seed=7), data, init_batch_loss, config, tmp_path / "run", val_dataset=val,
                     progress=False)
@@ -129,16 +134,8 @@ def test_a_resumed_run_writes_the_bytes_of_an_uninterrupted_one(tmp_path):
 
     reference = record(train(_init_net(), data, init_batch_loss, config, tmp_path / "ref", val_dataset=val,
                              progress=False))
-    calls = {"n": 0}
-
-    def dies_in_epoch_1(model, batch):
-        calls["n"] += 1
-        if calls["n"] == 6:  # 3 batches + 1 validation batch per epoch: epoch 1, batch 2
-            raise RuntimeError("killed")
-        return init_batch_loss(model, batch)
-
-    with pytest.raises(RuntimeError, match="killed"):
-        train(_init_net(), data, dies_in_epoch_1, config, tmp_path / "run", val_dataset=val, progress=False)
+    with pytest.raises(RuntimeError, match="killed"):  # 3 batches + 1 validation batch per epoch: epoch 1, batch 2
+        train(_init_net(), data, _killed_at_call(6), config, tmp_path / "run", val_dataset=val, progress=False)
     resumed = train(_init_net(), data, init_batch_loss, config, tmp_path / "run", val_dataset=val, progress=False)
     assert record(resumed) == reference
     finished = train(_init_net(), data, init_batch_loss, config, tmp_path / "run", val_dataset=val, progress=False)
