@@ -48,6 +48,7 @@ stages:
     - pipeline/hand/open_hand/shape_space.py
     - pipeline/hand/open_hand/surface.py
     - pipeline/hand/pose_space.py
+    - pipeline/hand/raster.py
     - pipeline/hand/render.py
     - pipeline/params.py
     - pipeline/safe_pickle.py
@@ -1059,7 +1060,6 @@ stages:
     - model/baseline.py
     - model/baselines/__init__.py
     - model/baselines/common.py
-    - model/clips.py
     - model/dataset.py
     - model/device.py
     - model/disp_net.py
@@ -1068,6 +1068,84 @@ stages:
     - model/init_net.py
     - model/model_inputs.py
     - model/model_io.py
+    - model/network_runners.py
+    - model/pointnet.py
+    - model/predictions.py
+    - model/predictor.py
+    - model/scoring.py
+    - model/sensor_inputs.py
+    - model/trajectory.py
+    - pipeline/__init__.py
+    - pipeline/atomic.py
+    - pipeline/data/__init__.py
+    - pipeline/data/feature_cache.py
+    - pipeline/data/frames.py
+    - pipeline/data/grab.py
+    - pipeline/data/mesh_file.py
+    - pipeline/data/objects.py
+    - pipeline/data/records.py
+    - pipeline/data/sensor_cache.py
+    - pipeline/data/splits.py
+    - pipeline/data/user_files.py
+    - pipeline/errors.py
+    - pipeline/evaluation/__init__.py
+    - pipeline/evaluation/collision.py
+    - pipeline/evaluation/inside.py
+    - pipeline/evaluation/metrics.py
+    - pipeline/evaluation/seal.py
+    - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
+    - pipeline/geometry/mirror.py
+    - pipeline/geometry/object_field.py
+    - pipeline/geometry/object_frame.py
+    - pipeline/geometry/resample.py
+    - pipeline/geometry/rotations.py
+    - pipeline/geometry/sensors.py
+    - pipeline/geometry/trajectory_feature.py
+    - pipeline/hand/__init__.py
+    - pipeline/hand/ik.py
+    - pipeline/hand/joints.py
+    - pipeline/hand/kinematic_tree.py
+    - pipeline/hand/layer.py
+    - pipeline/hand/lbs.py
+    - pipeline/hand/mirror.py
+    - pipeline/hand/model_file.py
+    - pipeline/parallel.py
+    - pipeline/params.py
+    - pipeline/safe_pickle.py
+    - stages/__init__.py
+    - stages/stage.py
+    - data/fits
+    - data/baseline_fits/toch
+    - data/baseline_fits/manipnet
+    - data/baseline_fits/grip
+    - data/frames
+    - ${hand.model_path}
+    params:
+    - parallel
+    - hand.model_path
+    - evaluate
+    outs:
+    - reports/segment_scores.json:
+        cache: false
+    metrics:
+    - metrics/eval.json:
+        cache: false
+  render:
+    cmd: python -m stages.render
+    deps:
+    - stages/render.py
+    - model/__init__.py
+    - model/baseline.py
+    - model/clips.py
+    - model/dataset.py
+    - model/device.py
+    - model/disp_net.py
+    - model/fit_mano.py
+    - model/inference_params.py
+    - model/init_net.py
+    - model/model_inputs.py
     - model/network_runners.py
     - model/pointnet.py
     - model/predictions.py
@@ -1112,6 +1190,7 @@ stages:
     - pipeline/hand/lbs.py
     - pipeline/hand/mirror.py
     - pipeline/hand/model_file.py
+    - pipeline/hand/raster.py
     - pipeline/hand/render.py
     - pipeline/hand/video.py
     - pipeline/parallel.py
@@ -1120,22 +1199,14 @@ stages:
     - stages/__init__.py
     - stages/stage.py
     - data/fits
-    - data/baseline_fits/toch
-    - data/baseline_fits/manipnet
-    - data/baseline_fits/grip
     - data/frames
     - ${hand.model_path}
     params:
     - parallel
     - hand.model_path
-    - evaluate
+    - render
     outs:
     - plots/predict
-    - reports/segment_scores.json:
-        cache: false
-    metrics:
-    - metrics/eval.json:
-        cache: false
   size_benchmark:
     cmd: python -m stages.size_benchmark
     deps:

@@ -184,11 +184,17 @@ fit_mano:
 evaluate:
   splits: [val, test]       # held-out objects: val for every choice, test for the final results only
   iv_pitch: 0.005           # m
-  render_sequences: 3       # segments (distinct objects) of each split drawn under plots/predict/{split}/
-  render_frames: 2           # PNG stills per drawn segment
-  video_splits: [test]      # splits whose drawn segments also get an MP4 (ground truth | full | init_only)
   methods: [toch, manipnet, grip]  # the Table 1 baselines scored beside GEARS (data/baseline_fits/<method>)
-  workers: 2                # processes (one object's segments each; one drawn segment each)
+  workers: 2                # processes (one object's segments each)
+  threads: 1
+
+render:
+  # pictures of the fitted hands (plots/predict/{split}/); nothing in them is scored
+  splits: [val, test]       # each needs data/fits/{split}.parquet (predict.splits)
+  sequences: 3              # segments (distinct objects) of each split drawn
+  frames: 2                 # PNG stills per drawn segment (ground truth beside every fitted variant)
+  video_splits: [test]      # splits whose drawn segments also get an MP4 (ground truth | full | init_only)
+  workers: 2                # processes, one drawn segment each
   threads: 1
 
 # The paper's Table 1 baselines (model/baselines/; facts: ../shared/BASELINES.md), CPU-sized,

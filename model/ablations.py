@@ -38,9 +38,10 @@ ROWS = (
 )
 FULL_PAPER = (7.24, 22.7)
 # Set in every row's experiment besides its own overrides: a row needs only GEARS's ``full``
-# scores, so its evaluate scores no Table 1 method and draws no video (the scores of the
-# variants it does score are the same: each variant is scored on its own).
-ROW_SETTINGS = (("evaluate.methods", []), ("evaluate.video_splits", []))
+# scores, so its evaluate scores no Table 1 method (the scores of the variants it does score
+# are the same: each variant is scored on its own). Its experiment runs up to evaluate, so
+# the render stage's pictures are not drawn.
+ROW_SETTINGS = (("evaluate.methods", []),)
 TABLE_METRICS = ("mpjpe_mm", "pd_mm", "iv_cm3", "ciou_pct")
 
 

@@ -8,12 +8,10 @@ variant against ``full`` with a paired bootstrap interval (``minus_full``). Both
 splits are held-out objects: ``val`` is where every choice (weights, epochs, sizes) is made,
 ``test`` is for the final results only. metrics/eval.json holds one
 :func:`model.scoring.summary` per split, keyed by split (``dvc metrics show`` lists
-``val.full.mpjpe_mm``, ``test.full.mpjpe_mm``, ...). For a few segments of each split,
-plots/predict/{split}/ gets PNG stills of the ground truth beside each variant and an MP4
-of the whole segment for the ``video_splits`` (ground truth | full | init_only, object in contact colours)
-(:mod:`model.segment_renders`). reports/segment_scores.json keeps, per split, variant and
-segment, each metric's sum and count over frames (:func:`model.scoring.segment_sums`): what
-a paired interval against another run's scores needs (``make tables``, Table 3).
+``val.full.mpjpe_mm``, ``test.full.mpjpe_mm``, ...). reports/segment_scores.json keeps, per
+split, variant and segment, each metric's sum and count over frames
+(:func:`model.scoring.segment_sums`): what a paired interval against another run's scores
+needs (``make tables``, Table 3). The pictures of the fits are the ``render`` stage's.
 """
 
 from __future__ import annotations
@@ -27,11 +25,9 @@ from pathlib import Path
 import torch
 
 from model.baselines.common import METHODS
-from model.model_inputs import frames_fps
 from model.predictions import VARIANTS
 from model.scoring import score_split, segment_sums, summary
-from model.segment_renders import render_split
-from pipeline.atomic import atomic_dir, atomic_write_text
+from pipeline.atomic import atomic_write_text
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
@@ -41,25 +37,18 @@ FRAMES_DIR = Path("data/frames")
 FITS_DIR = Path("data/fits")
 BASELINE_FITS = Path("data/baseline_fits")
 METRICS = Path("metrics/eval.json")
-PLOTS = Path("plots/predict")
 SEGMENT_SCORES = Path("reports/segment_scores.json")
 
 
 @dataclass(frozen=True)
 class EvaluateParams:
     """params.yaml ``evaluate``: splits scored (each needs data/fits/{split}.parquet),
-    iv_pitch (m), render_sequences (segments of distinct objects drawn per split),
-    render_frames (PNG stills per segment), video_splits (the splits whose drawn segments also
-    get an MP4; each must be one of splits), methods (the Table 1 baselines scored beside
-    GEARS, each from data/baseline_fits/<method>), workers
-    (processes: one object's segments each when scoring, one segment each when drawing),
-    threads (torch, per process)."""
+    iv_pitch (m), methods (the Table 1 baselines scored beside GEARS, each from
+    data/baseline_fits/<method>), workers (processes, one object's segments each), threads
+    (torch, per process)."""
 
     splits: tuple[str, ...] = ("val", "test")
     iv_pitch: float = 0.005
-    render_sequences: int = 3
-    render_frames: int = 2
-    video_splits: tuple[str, ...] = ("test",)
     methods: tuple[str, ...] = METHODS
     workers: int = 2
     threads: int = 1
@@ -70,30 +59,22 @@ def run(params: dict, timings: dict) -> dict:
     parallel = parallel_params(params)
     torch.set_num_threads(cfg.threads)
     hand_data = read_hand_model(hand_model_path(params))
-    fps = frames_fps(FRAMES_DIR)   # the videos' playback rate: the frames cache's own
     if not cfg.splits or len(set(cfg.splits)) != len(cfg.splits):
         raise ParamsError(f"params.yaml: evaluate.splits must name at least one split, none twice, got {list(cfg.splits)}")
     if not set(cfg.methods) <= set(METHODS) or len(set(cfg.methods)) != len(cfg.methods):
         raise ParamsError(f"params.yaml: evaluate.methods must be distinct names among {list(METHODS)}, "
                           f"got {list(cfg.methods)}")
-    if not set(cfg.video_splits) <= set(cfg.splits):
-        raise ParamsError(f"params.yaml: evaluate.video_splits must be among evaluate.splits {list(cfg.splits)}, "
-                          f"got {list(cfg.video_splits)}")
     out: dict = {}
     segments: dict = {}
-    with atomic_dir(PLOTS) as plots:
-        for split in cfg.splits:
-            t0 = time.perf_counter()
-            fits = FITS_DIR / f"{split}.parquet"
-            scores = score_split(hand_data, FRAMES_DIR, [fits] + [BASELINE_FITS / m / f"{split}.parquet" for m in cfg.methods],
-                                 split, cfg.iv_pitch, VARIANTS + cfg.methods, workers=cfg.workers, threads=cfg.threads,
-                                 parallel=parallel)
-            out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
-            segments[split] = {v: segment_sums(scores, v) for v in dict.fromkeys(scores["variant"])}
-            (plots / split).mkdir()
-            render_split(hand_data, FRAMES_DIR, fits, plots / split, split, fps, cfg.render_sequences,
-                         cfg.render_frames, split in cfg.video_splits, cfg.workers, cfg.threads, parallel)
-            timings[split] = round(time.perf_counter() - t0, 1)
+    for split in cfg.splits:
+        t0 = time.perf_counter()
+        fits = FITS_DIR / f"{split}.parquet"
+        scores = score_split(hand_data, FRAMES_DIR, [fits] + [BASELINE_FITS / m / f"{split}.parquet" for m in cfg.methods],
+                             split, cfg.iv_pitch, VARIANTS + cfg.methods, workers=cfg.workers, threads=cfg.threads,
+                             parallel=parallel)
+        out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
+        segments[split] = {v: segment_sums(scores, v) for v in dict.fromkeys(scores["variant"])}
+        timings[split] = round(time.perf_counter() - t0, 1)
     atomic_write_text(SEGMENT_SCORES, json.dumps(segments, sort_keys=True) + "\n")
     return out
 

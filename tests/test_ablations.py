@@ -73,8 +73,7 @@ def test_table_plot_writes_a_png(tmp_path):
 def _lock(root: Path, fits_md5: str = "1", baseline_md5: str = "7", methods: tuple = ("toch",)) -> None:
     entry = {"cmd": "python -m stages.evaluate",
              "deps": [{"path": "data/fits", "md5": fits_md5}, {"path": "data/baseline_fits/toch", "md5": baseline_md5}],
-             "params": {"params.yaml": {"evaluate": {"iv_pitch": 0.005, "methods": list(methods),
-                                                     "video_splits": ["test"]}}},
+             "params": {"params.yaml": {"evaluate": {"iv_pitch": 0.005, "methods": list(methods)}}},
              "outs": [{"path": "metrics/eval.json", "md5": baseline_md5 + fits_md5}]}
     (root / "dvc.lock").write_text(yaml.safe_dump({"schema": "2.0", "stages": {"evaluate": entry}}))
 
@@ -120,8 +119,7 @@ def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_chan
     assert run_ablations(root, ["r0", "no_attention"], runner=dvc) == ["r0", "no_attention"]
     runs = [c for c in dvc.commands if c[:3] == ["dvc", "exp", "run"]]
     assert runs[0][3:] == ["--temp", "-n", f"table3-r0-{row_key(ROWS[0], pipeline_digest(root))[:8]}",
-                           "-S", "sensor.sphere.radius=0.0", "-S", "evaluate.methods=[]",
-                           "-S", "evaluate.video_splits=[]", "evaluate"]
+                           "-S", "sensor.sphere.radius=0.0", "-S", "evaluate.methods=[]", "evaluate"]
     assert runs[1][6:8] == ["-S", "train_disp.use_attention=false"]
     records = read_records(root / "reports/ablations")
     assert set(records) == {"r0", "no_attention"}

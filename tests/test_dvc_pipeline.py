@@ -49,7 +49,8 @@ def repo_copy(tmp_path, monkeypatch):
     params["train_disp"].update(tiny_training, stride=30)
     params["init_joints"].update(train_mode="none")   # the primitives are all train objects: no val to calibrate on
     params["predict"].update(splits=["train"])        # ... and no test objects: score the train split
-    params["evaluate"].update(splits=["train"], render_sequences=1, video_splits=["train"])
+    params["evaluate"].update(splits=["train"])
+    params["render"].update(splits=["train"], sequences=1, video_splits=["train"])
     params["baseline_features"].update(workers=1)
     params["baseline_features"]["grip"].update(bps_points=32)
     params["baselines"]["grip"].update(cnet_epochs=1, rnet_epochs=1, width=32, rnet_width=32, threads=1)
@@ -68,7 +69,7 @@ def repo_copy(tmp_path, monkeypatch):
 
 TINY_OBJECTS = ("cylinder_can", "box_flat")
 TRAINING = ("train_init", "init_joints", "sphere", "train_disp")
-EVALUATION = ("predict", "fit_mano", "evaluate", "tables")
+EVALUATION = ("predict", "fit_mano", "evaluate", "render", "tables")
 SIZE = "size_benchmark"   # GEARS's models, the baselines' and the fit: re-run with any of them
 METHODS = ("toch", "manipnet", "grip")
 BASELINES = tuple(f"{stage}@{m}" for stage in ("baseline_features", "train_baseline", "predict_baseline", "fit_baseline")
@@ -172,8 +173,12 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert _stale(repo, "train_init.lr", 0.0031) == {*TRAINING, *EVALUATION, SIZE}
         assert _stale(repo, "sensor.sphere.k", 32) == {"sphere", "train_disp", *EVALUATION, SIZE}
         # a fitting weight re-runs the fit and the scores only
-        assert _stale(repo, "fit_mano.smooth", 0.2) == {"fit_mano", "evaluate", "tables", SIZE,
+        assert _stale(repo, "fit_mano.smooth", 0.2) == {"fit_mano", "evaluate", "render", "tables", SIZE,
                                                         *(f"fit_baseline@{m}" for m in METHODS)}
+        # the pictures and the scores are apart: a drawing param re-runs the render stage alone,
+        # a scoring param never it
+        assert _stale(repo, "render.frames", 1) == {"render"}
+        assert _stale(repo, "evaluate.iv_pitch", 0.004) == {"evaluate", "tables"}
         # a baseline's training param re-runs its training and what follows, never its features
         assert _stale(repo, "baselines.grip.lr", 0.002) == {"train_baseline@grip", "predict_baseline@grip",
                                                             "fit_baseline@grip", "evaluate", "tables", SIZE}

@@ -26,6 +26,7 @@ from pipeline.hand.open_hand.build import OpenHandParams
 from pipeline.parallel import ParallelParams
 from pipeline.params import dataclass_params, load_params
 from stages.evaluate import EvaluateParams
+from stages.render import RenderParams
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,6 +48,7 @@ PAIRS = [
     ("predict", PredictParams),
     ("fit_mano", FitParams),
     ("evaluate", EvaluateParams),
+    ("render", RenderParams),
 ]
 # keys of a section that its stage reads itself, outside the dataclass
 STAGE_KEYS = {"frames": {"workers", "obman_roots"}}

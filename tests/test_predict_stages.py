@@ -1,4 +1,4 @@
-"""The predict -> fit_mano -> evaluate stages on tiny caches (one object relabelled as the
+"""The predict -> fit_mano -> evaluate -> render stages on tiny caches (one object relabelled as the
 test split, one segment of the other as val) with saved known-output networks whose files
 record the caches' settings."""
 
@@ -47,8 +47,9 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
               "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
               "predict": {"splits": ["test", "val"]},
               "fit_mano": {"iterations": 2, "workers": 2},
-              "evaluate": {"methods": [], "splits": ["val", "test"], "render_sequences": 1, "render_frames": 1, "workers": 2,
-                           "video_splits": ["val", "test"]}}
+              "evaluate": {"methods": [], "splits": ["val", "test"], "workers": 2},
+              "render": {"splits": ["val", "test"], "sequences": 1, "frames": 1, "workers": 2,
+                         "video_splits": ["val", "test"]}}
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     return root, local
 
@@ -58,13 +59,13 @@ def ran(project):
     root, local = project
     import os
 
-    from stages import evaluate, fit_mano, predict
+    from stages import evaluate, fit_mano, predict, render
 
     cwd, threads = os.getcwd(), torch.get_num_threads()
     os.chdir(root)
     torch.set_num_threads(1)
     try:
-        for stage in (predict, fit_mano, evaluate):
+        for stage in (predict, fit_mano, evaluate, render):
             assert stage.main() == 0
     finally:
         os.chdir(cwd)
@@ -151,7 +152,7 @@ def test_eval_json_layout_and_known_values(ran, open_hand):
     assert [len(list((root / "plots" / "predict" / s).glob("*.png"))) for s in ("val", "test")] == [1, 1]
 
 
-def test_the_evaluate_stage_writes_a_video_of_each_drawn_segment_that_decodes(ran):
+def test_the_render_stage_writes_a_video_of_each_drawn_segment_that_decodes(ran):
     import imageio.v2 as imageio
 
     root, _ = ran
