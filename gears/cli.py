@@ -346,6 +346,13 @@ def cmd_bench_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_render(args: argparse.Namespace) -> int:
+    from gears.bench.render import run_render_bench
+
+    run_render_bench(args.hand, frames=args.frames, panels=args.panels, repeats=args.repeats)
+    return 0
+
+
 def cmd_bench_pools(args: argparse.Namespace) -> int:
     from gears.bench.pools import run_pool_bench
 
@@ -508,6 +515,13 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--sphere-fill", type=float, default=0.5,
                     help="fraction of valid sphere points (near joints fill K, far ones are empty)")
     bt.set_defaults(func=cmd_bench_train)
+    br = bench.add_parser("render", help="ms per video frame of hand-and-object panels: the pipeline's renderer "
+                                         "beside matplotlib's 3-D axes")
+    br.add_argument("--hand", default="data/hand/open_hand_right.pkl", help="MANO-format hand model")
+    br.add_argument("--frames", type=int, default=10)
+    br.add_argument("--panels", type=int, default=3)
+    br.add_argument("--repeats", type=int, default=3)
+    br.set_defaults(func=cmd_bench_render)
     bpo = bench.add_parser("pools", help="seconds to start the stages' process pools: the preloaded fork server "
                                          "beside spawn")
     bpo.add_argument("--pools", type=int, default=4, help="pools opened in a row by one process")

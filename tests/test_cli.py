@@ -60,7 +60,7 @@ def test_every_benchmark_is_a_gears_bench_command():
     from gears.cli import build_parser
 
     parser = build_parser()
-    for name in ("sensors", "metrics", "predict", "train", "pools"):
+    for name in ("sensors", "metrics", "predict", "train", "pools", "render"):
         assert parser.parse_args(["bench", name]).func.__name__ == f"cmd_bench_{name}"
 
 
@@ -72,6 +72,16 @@ def test_bench_pools_times_both_start_methods_for_every_pool(capsys):
     assert all(len(r) == 1 and len(r[0]) == 2 and min(r[0]) > 0 for r in runs.values())
     out = capsys.readouterr().out
     assert "spawn / pipeline (all pools):" in out and out.count("first pool") == 2
+
+
+def test_bench_render_times_both_renderers_on_the_same_frames(open_hand_path, capsys):
+    from gears.bench.render import run_render_bench
+
+    seconds = run_render_bench(open_hand_path, frames=2, panels=2, repeats=2)
+    assert set(seconds) == {"matplotlib", "pipeline"}
+    assert all(len(s) == 2 and min(s) > 0 for s in seconds.values())
+    out = capsys.readouterr().out
+    assert "a frame of 2 hand-and-object panels" in out and "pipeline / matplotlib:" in out
 
 
 def test_bench_train_refuses_an_unknown_profile_in_one_line(open_hand_path, capsys, one_torch_thread):
