@@ -26,7 +26,7 @@ STAGE_SECTIONS = {
     "hand_model": "hand_model", "objects": "objects", "raw_mocap": "raw_mocap", "static_grasps": "static_grasps",
     "obman_seqs": "obman_seqs", "frames": "frames", "cube": "sensor.cube", "train_init": "train_init",
     "init_joints": "init_joints", "sphere": "sensor.sphere", "train_disp": "train_disp", "predict": "predict",
-    "fit_mano": "fit_mano", "evaluate": "evaluate",
+    "fit_mano": "fit_mano", "evaluate": "evaluate", "render": "render",
     # the Table 1 baselines' foreach stages, run for their first item (toch)
     "baseline_features": "baseline_features.toch", "train_baseline": "baselines.toch",
     "predict_baseline": "baselines.toch", "fit_baseline": "fit_mano", "size_benchmark": "size_benchmark",

@@ -117,7 +117,7 @@ def draw_mesh(draw: ImageDraw.ImageDraw, camera: Camera, vertices: np.ndarray, f
     front = np.flatnonzero(cross < 0)
     faces, colours = faces[front], np.asarray(colours)[front]
     order = np.argsort(depth[faces[:, 0]] + depth[faces[:, 1]] + depth[faces[:, 2]], kind="stable")
-    rgb = np.rint(shade_faces(vertices, faces[order], light, np.asarray(colours)[order]) * 255).astype(np.int64)
+    rgb = np.rint(shade_faces(vertices, faces[order], light, colours[order]) * 255).astype(np.int64)
     fills = (rgb[:, 0] | (rgb[:, 1] << 8) | (rgb[:, 2] << 16)).tolist()  # Pillow's 0xBBGGRR ints
     for xy, fill in zip(pixels[faces[order]].reshape(-1, 6).tolist(), fills):
         draw.polygon(xy, fill=fill)
