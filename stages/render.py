@@ -69,7 +69,6 @@ def run(params: dict, timings: dict) -> None:
             render_split(hand_data, FRAMES_DIR, FITS_DIR / f"{split}.parquet", plots / split, split, fps,
                          cfg.sequences, cfg.frames, split in cfg.video_splits, cfg.workers, cfg.threads, parallel)
             timings[split] = round(time.perf_counter() - t0, 1)
-    return None
 
 
 def main() -> int:

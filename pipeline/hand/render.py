@@ -38,13 +38,16 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
 
     panels: (title, vertices (V,3) metres, faces (F,3)[, face colours (F,3)]; default SKIN);
     views: (elevation, azimuth) in degrees, one row each; points: optional (K,3) markers
-    per panel, drawn over its mesh; shared_box: every panel shows the same cube (the union
+    per panel, drawn over its mesh; shared_box: every panel shows the same box (the union
     of all panels' bounds), so the frames of a sequence show its motion, instead of each
     panel framing its own mesh.
     """
     out = Path(out)
     n, s, size = len(panels), SUPERSAMPLE, STILL_PIXELS
-    every = np.concatenate([p[1] for p in panels]) if shared_box else None
+    def bounds(points: np.ndarray) -> np.ndarray:
+        return np.stack([points.min(0), points.max(0)])
+
+    shared = bounds(np.concatenate([p[1] for p in panels])) if shared_box else None
     image, draw = canvas(size * n, size * len(views), s)
     inner = size - TITLE_PIXELS  # the mesh's square under the band
     for row, view in enumerate(views):
@@ -52,8 +55,7 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
         for col, panel in enumerate(panels):
             title, v, f = panel[:3]
             colours = panel[3] if len(panel) > 3 else np.tile(SKIN, (len(f), 1))
-            box = every if shared_box else v
-            camera = Camera.framing(np.stack([box.min(0), box.max(0)]), view, inner)
+            camera = Camera.framing(bounds(v) if shared is None else shared, view, inner)
             offset = (col * size + TITLE_PIXELS / 2, row * size + TITLE_PIXELS)
             draw_mesh(draw, camera, v, f, colours, light, offset, s)
             if points is not None and points[col] is not None and len(points[col]):

@@ -27,7 +27,7 @@ MIN_WIDTH = 480      # a one-panel video still has room for its caption
 
 
 class PanelFigure:
-    """Frames of ``panels`` square panels in a row, each framed on a fixed cube (``box``:
+    """Frames of ``panels`` square panels in a row, each framed on a fixed box (``box``:
     (2,3) lower and upper corner, metres, the union of what the video shows), seen from
     ``view`` (elevation, azimuth) in degrees with y up. :meth:`draw` returns one RGB image
     (H,W,3) uint8; H and W are multiples of 16 (what H.264 encoders want)."""
