@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
+from typing import NoReturn
 
 from pipeline.atomic import atomic_path, atomic_write_text
 from pipeline.data.records import DataFormatError
-from pipeline.errors import UserError, run_command
+from pipeline.errors import UserError, exit_process, run_command
 
 DEFAULT_HAND = "data/hand/open_hand_right.pkl"
 
@@ -536,5 +536,10 @@ def main(argv: list[str] | None = None) -> int:
     return run_command(lambda: args.func(args), "gears")
 
 
+def run() -> NoReturn:
+    """The ``gears`` console command (pyproject.toml): :func:`main`, then the process exits."""
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

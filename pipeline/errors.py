@@ -11,8 +11,9 @@ This module imports nothing from the rest of the project, so any layer can use i
 
 from __future__ import annotations
 
+import gc
 import sys
-from typing import Callable
+from typing import Callable, NoReturn
 
 PATH_ERRORS = (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError)
 
@@ -38,3 +39,15 @@ def run_command(main: Callable[[], int], name: str) -> int:
     except (UserError, *PATH_ERRORS) as exc:
         print(f"{name}: error: {error_line(exc)}", file=sys.stderr)
         return 2
+
+
+def exit_process(status: int) -> NoReturn:
+    """End a command's process (its ``__main__``) with exit ``status``, once its outputs are
+    written and closed. The objects still alive are frozen first (:func:`gc.freeze`), so the
+    interpreter's shutdown collections skip the hundreds of thousands that importing torch,
+    open3d and trimesh created: about 1 s less per stage process on this project's 2-core
+    machine (docs/experiments.md, 2026-12-21). Streams are flushed and atexit handlers run
+    as with :func:`sys.exit`. Never call it in a process that goes on (a test calling
+    ``main()``): frozen objects are never collected."""
+    gc.freeze()
+    sys.exit(status)

@@ -11,7 +11,6 @@ metrics/baseline_features/METHOD.json (frames per split).
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from model.baselines.runs import extract_split
 from model.baselines.settings import extraction_workers, method_params
 from model.predictions import read_sequences
 from pipeline.atomic import atomic_dir
+from pipeline.errors import exit_process
 from pipeline.parallel import parallel_params
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
@@ -54,4 +54,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

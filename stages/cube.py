@@ -6,10 +6,10 @@ per frame of data/frames, and metrics/cube.json (frames, valid fraction, bytes p
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from pipeline.data.sensor_cache import build_cube, cube_params
+from pipeline.errors import exit_process
 from pipeline.parallel import parallel_params
 from stages.stage import run_stage
 
@@ -35,4 +35,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -11,11 +11,11 @@ file holds only the source's name, and nothing downstream re-runs.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 from pipeline.atomic import atomic_write_text
 from pipeline.data.source_fingerprint import source_fingerprints
+from pipeline.errors import exit_process
 from pipeline.params import section
 from stages.stage import run_stage
 
@@ -47,4 +47,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -17,7 +17,6 @@ needs (``make tables``, Table 3). The pictures of the fits are the ``render`` st
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from model.baselines.common import METHODS
 from model.predictions import VARIANTS
 from model.scoring import score_split, segment_sums, summary
 from pipeline.atomic import atomic_write_text
+from pipeline.errors import exit_process
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
@@ -84,4 +84,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

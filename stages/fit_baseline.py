@@ -8,7 +8,6 @@ METHOD) and metrics/fit_baseline/METHOD.json (the fit's joint error per split).
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from model.inference_params import inference_params
 from model.predictions import check_predictions_hand, fit_split
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import CacheError
+from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import hand_model_path
@@ -57,4 +57,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -11,7 +11,6 @@ rebuilt from the params, see :mod:`model.predictions`) and metrics/fit_mano.json
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -22,6 +21,7 @@ from model.inference_params import inference_params
 from model.predictions import check_predictions_hand, fit_split, mean_train_pose
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import CacheError
+from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import hand_model_path
@@ -63,4 +63,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

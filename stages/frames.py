@@ -7,11 +7,11 @@ and writes the frames cache (pipeline/data/feature_cache.py) and metrics/frames.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
+from pipeline.errors import exit_process
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
 from stages.stage import run_stage
@@ -53,4 +53,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

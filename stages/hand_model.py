@@ -8,9 +8,9 @@ at rest and in poses) and metrics/hand_model.json (its measurements).
 from __future__ import annotations
 
 import logging
-import sys
 from pathlib import Path
 
+from pipeline.errors import exit_process
 from pipeline.hand.model_file import write_hand_model
 from pipeline.hand.open_hand.build import OpenHandParams, build_open_hand
 from pipeline.hand.open_hand.export import hand_summary, render_hand
@@ -41,4 +41,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -12,11 +12,11 @@ stores, for every split, the truth plus that fraction of each stored joint's err
 from __future__ import annotations
 
 import logging
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
+from pipeline.errors import exit_process
 from tqdm import tqdm
 
 from model.dataset import WindowDataset
@@ -97,4 +97,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

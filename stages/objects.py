@@ -9,11 +9,11 @@ training object (pipeline/data/object_variants.py). Writes data/objects/{meshes/
 from __future__ import annotations
 
 import logging
-import sys
 from pathlib import Path
 
 from pipeline.data.object_variants import ObjectVariantsParams, scaled_variants
 from pipeline.data.objects import ObjectsParams, folder_objects, grab_objects, primitive_objects, write_library
+from pipeline.errors import exit_process
 from pipeline.params import ParamsError, dataclass_params, section
 from stages.stage import run_stage
 
@@ -52,4 +52,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

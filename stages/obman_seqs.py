@@ -6,11 +6,11 @@ metrics/obman_seqs.json (kept / dropped counts, the max-IV distribution).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from pipeline.atomic import atomic_path
 from pipeline.data.synth.obman_seqs import ObmanSeqParams, synthesize_obman_sequences
+from pipeline.errors import exit_process
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
@@ -39,4 +39,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

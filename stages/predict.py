@@ -14,7 +14,6 @@ MPJPE over the 21 joints and over the 20 predicted ones, before any MANO fit).
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -23,6 +22,7 @@ import torch
 from model.predictions import predict_split
 from model.trained_predictor import load_predictor
 from pipeline.atomic import atomic_dir
+from pipeline.errors import exit_process
 from pipeline.params import hand_model_path
 from stages.stage import run_stage
 
@@ -57,4 +57,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

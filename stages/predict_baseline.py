@@ -10,7 +10,6 @@ metrics/predict_baseline/METHOD.json (the joints' MPJPE per split, before any MA
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from model.baselines.runs import predict_split
 from model.baselines.settings import method_params
 from model.inference_params import inference_params
 from pipeline.atomic import atomic_dir
+from pipeline.errors import exit_process
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
 from stages.foreach import run_stage
@@ -57,4 +57,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -9,7 +9,6 @@ data/raw_mocap/manifest.parquet and metrics/raw_mocap.json.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pandas as pd
@@ -18,6 +17,7 @@ from pipeline.atomic import atomic_path
 from pipeline.data.grab import iter_grab
 from pipeline.data.intercap.sequence import read_intercap_sequence
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
+from pipeline.errors import exit_process
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, ParamsError, section
 from stages.stage import run_stage
@@ -75,4 +75,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -11,7 +11,6 @@ depend on how the pictures are drawn.
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ from model.model_inputs import frames_fps
 from model.segment_renders import render_split
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import CacheError
+from pipeline.errors import exit_process
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import ParamsError, dataclass_params, hand_model_path, section
@@ -76,4 +76,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

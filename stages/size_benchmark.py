@@ -19,7 +19,6 @@ bootstrap interval over segments. The objects derive from test objects: report, 
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
@@ -39,6 +38,7 @@ from pipeline.data.frames import FrameParams
 from pipeline.data.objects import ObjectsParams
 from pipeline.data.sensor_cache import cube_params
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
+from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
@@ -113,4 +113,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

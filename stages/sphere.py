@@ -8,11 +8,11 @@ template-frame rotations from the analytic IK against the hand's flat, zero-shap
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from model.disp_net import template_joints
 from pipeline.data.sensor_cache import SphereParams, build_sphere
+from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
@@ -44,4 +44,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -6,10 +6,10 @@ object library) and metrics/static_grasps.json.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from pipeline.data.synth.static import StaticGraspParams, synthesize_static_grasps
+from pipeline.errors import exit_process
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
@@ -34,4 +34,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -12,7 +12,6 @@ full model (reports/segment_scores.json); the params behind each row.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 from model.ablations import full_model_digest, read_records
@@ -20,6 +19,7 @@ from model.baselines.common import METHODS
 from model.report_tables import report, table_plot
 from pipeline.atomic import atomic_dir, atomic_write_text
 from pipeline.data.feature_cache import CacheError
+from pipeline.errors import exit_process
 from stages.stage import run_stage
 
 EVAL = Path("metrics/eval.json")
@@ -55,4 +55,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -9,7 +9,6 @@ metrics/train_baseline/METHOD.json (per training part: epochs, the last epoch's 
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 
 import torch
@@ -17,6 +16,7 @@ import torch
 from model.baselines import method_module
 from model.baselines.common import BaselineData, feature_settings, save_baseline
 from model.baselines.settings import method_params
+from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
@@ -55,4 +55,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -11,7 +11,6 @@ writes the checkpoints, the logs, the model and the metrics.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import torch
@@ -22,6 +21,7 @@ from model.distributed import main_process
 from model.model_inputs import disp_inputs, file_sha256
 from model.model_io import save_model
 from model.training import DispTrainParams, build_disp_net, sphere_radius, train_disp_net, window_mpjpe
+from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
@@ -70,4 +70,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -12,13 +12,13 @@ writes the checkpoints, the logs, the model and the metrics.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from model.distributed import main_process
 from model.model_inputs import file_sha256, init_inputs
 from model.model_io import save_model
 from model.training import InitTrainParams, train_init_net
+from pipeline.errors import exit_process
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
@@ -48,4 +48,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -210,7 +210,7 @@ def _stage_files() -> list[Path]:
 
 @pytest.mark.parametrize("file", _stage_files(), ids=lambda f: f.stem)
 def test_stage_module_runs_through_run_stage(file):
-    """main() is ``return run_stage(<its name>, ...)`` and ``__main__`` is ``sys.exit(main())``;
+    """main() is ``return run_stage(<its name>, ...)`` and ``__main__`` is ``exit_process(main())``;
     no stage reads params.yaml, sets up logging or times itself on its own."""
     source = file.read_text()
     tree = ast.parse(source)
@@ -221,7 +221,7 @@ def test_stage_module_runs_through_run_stage(file):
     assert ast.literal_eval(call.args[0]) == file.stem
     guard = tree.body[-1]
     assert isinstance(guard, ast.If) and ast.unparse(guard.test) == "__name__ == '__main__'"
-    assert [ast.unparse(s) for s in guard.body] == ["sys.exit(main())"]
+    assert [ast.unparse(s) for s in guard.body] == ["exit_process(main())"]
     for banned in ("load_params(", "basicConfig(", "run_command(", '"seconds"', "'seconds'"):
         assert banned not in source, f"{file.name}: {banned}"
 
@@ -373,3 +373,23 @@ def test_foreach_stage_needs_one_known_item(stage, argv, tmp_path, monkeypatch, 
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and err.startswith(f"stages.{stage}: error: usage: python -m {STAGES[stage]} ITEM"), err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["params.yaml"]
+
+
+def test_exit_process_exits_with_the_status_after_flushing_and_atexit(tmp_path):
+    """A stage's ``__main__`` ends through exit_process: the status is kept, buffered output
+    and files are flushed, atexit handlers run, and the objects alive were frozen first (so
+    the shutdown's collections skip them)."""
+    probe = tmp_path / "atexit.txt"
+    code = (
+        "import atexit, gc, sys\n"
+        "from pipeline.errors import exit_process\n"
+        f"atexit.register(lambda: open({str(probe)!r}, 'w').write(str(gc.get_freeze_count())))\n"
+        f"out = open({str(tmp_path / 'buffered.txt')!r}, 'w'); out.write('kept')\n"
+        "sys.stdout.write('unflushed line')\n"
+        "exit_process(3)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 3, done.stderr
+    assert done.stdout == "unflushed line"
+    assert int(probe.read_text()) > 0
+    assert (tmp_path / "buffered.txt").read_text() == "kept"

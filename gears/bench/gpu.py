@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import tempfile
 import time
 from functools import partial
@@ -30,6 +29,7 @@ from model.losses import disp_batch_loss, init_batch_loss
 from model.profiles import disp_net_profile, init_net_profile
 from model.train import TrainConfig, seed_everything, train
 from model.training import DispTrainParams, InitTrainParams, mean_joints, start_at_mean_pose
+from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 
 # the paper's settings (params.yaml's comment on the training sections)
@@ -150,4 +150,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())
