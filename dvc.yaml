@@ -5,6 +5,7 @@ stages:
     deps:
     - stages/data_sources.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/source_fingerprint.py
@@ -28,6 +29,7 @@ stages:
     deps:
     - stages/hand_model.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/errors.py
     - pipeline/geometry/__init__.py
@@ -67,6 +69,7 @@ stages:
     deps:
     - stages/objects.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/mesh_file.py
@@ -89,6 +92,7 @@ stages:
     deps:
     - stages/raw_mocap.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/grab.py
@@ -142,6 +146,7 @@ stages:
     deps:
     - stages/static_grasps.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/grab.py
@@ -193,6 +198,7 @@ stages:
     deps:
     - stages/obman_seqs.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/grab.py
@@ -247,6 +253,7 @@ stages:
     deps:
     - stages/frames.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -300,6 +307,7 @@ stages:
     deps:
     - stages/cube.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -361,6 +369,7 @@ stages:
     - model/train.py
     - model/training.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -429,6 +438,7 @@ stages:
     - model/train.py
     - model/training.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -480,6 +490,7 @@ stages:
     - model/disp_net.py
     - model/pointnet.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -543,6 +554,7 @@ stages:
     - model/train.py
     - model/training.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -615,6 +627,7 @@ stages:
     - model/trained_predictor.py
     - model/trajectory.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -687,6 +700,7 @@ stages:
     - model/sensor_inputs.py
     - model/trajectory.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -767,6 +781,7 @@ stages:
       - model/train.py
       - model/trajectory.py
       - pipeline/__init__.py
+      - pipeline/allocator.py
       - pipeline/atomic.py
       - pipeline/data/__init__.py
       - pipeline/data/feature_cache.py
@@ -845,6 +860,7 @@ stages:
       - model/train.py
       - model/trajectory.py
       - pipeline/__init__.py
+      - pipeline/allocator.py
       - pipeline/atomic.py
       - pipeline/data/__init__.py
       - pipeline/data/feature_cache.py
@@ -928,6 +944,7 @@ stages:
       - model/train.py
       - model/trajectory.py
       - pipeline/__init__.py
+      - pipeline/allocator.py
       - pipeline/atomic.py
       - pipeline/data/__init__.py
       - pipeline/data/feature_cache.py
@@ -1004,6 +1021,7 @@ stages:
       - model/sensor_inputs.py
       - model/trajectory.py
       - pipeline/__init__.py
+      - pipeline/allocator.py
       - pipeline/atomic.py
       - pipeline/data/__init__.py
       - pipeline/data/feature_cache.py
@@ -1076,6 +1094,7 @@ stages:
     - model/sensor_inputs.py
     - model/trajectory.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -1155,6 +1174,7 @@ stages:
     - model/sensor_inputs.py
     - model/trajectory.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -1243,6 +1263,7 @@ stages:
     - model/trained_predictor.py
     - model/trajectory.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py
@@ -1362,6 +1383,7 @@ stages:
     - model/sensor_inputs.py
     - model/trajectory.py
     - pipeline/__init__.py
+    - pipeline/allocator.py
     - pipeline/atomic.py
     - pipeline/data/__init__.py
     - pipeline/data/feature_cache.py

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import NoReturn
 
+from pipeline.allocator import keep_freed_memory
 from pipeline.atomic import atomic_path, atomic_write_text
 from pipeline.data.records import DataFormatError
 from pipeline.errors import UserError, exit_process, run_command
@@ -537,7 +538,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> NoReturn:
-    """The ``gears`` console command (pyproject.toml): :func:`main`, then the process exits."""
+    """The ``gears`` console command (pyproject.toml): glibc's allocator set as in the stages
+    (:func:`pipeline.allocator.keep_freed_memory`), :func:`main`, then the process exits."""
+    keep_freed_memory()
     exit_process(main())
 
 

@@ -23,6 +23,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 from tqdm import tqdm
 
+from pipeline.allocator import keep_freed_memory
 from pipeline.errors import UserError
 from pipeline.params import dataclass_params
 
@@ -59,10 +60,14 @@ def parallel_params(params: dict[str, Any], source: str = "params.yaml") -> Para
     return dataclass_params(ParallelParams, params.get("parallel") or {}, "parallel", source)
 
 
-def _set_torch_threads(threads: int) -> None:
-    import torch  # only the workers of torch jobs pay for the import
+def _init_worker(torch_threads: int | None) -> None:
+    """A pool worker's (or Ray task's) set-up: glibc's allocator as in the stage's own
+    process (:func:`pipeline.allocator.keep_freed_memory`), and torch's thread count."""
+    keep_freed_memory()
+    if torch_threads:
+        import torch  # only the workers of torch jobs pay for the import
 
-    torch.set_num_threads(threads)
+        torch.set_num_threads(torch_threads)
 
 
 def _work_module(work: Callable) -> str | None:
@@ -103,8 +108,7 @@ def map_jobs(work: Callable[[object], list], jobs: Sequence, workers: int, desc:
                 rows += work(job)
                 bar.update(size)
         else:
-            init = (_set_torch_threads, (torch_threads,)) if torch_threads else (None, ())
-            with pool_context(work).Pool(workers, *init) as pool:
+            with pool_context(work).Pool(workers, _init_worker, (torch_threads,)) as pool:
                 for res in pool.imap_unordered(work, jobs):
                     rows += res
                     bar.update(len(res))
@@ -112,8 +116,7 @@ def map_jobs(work: Callable[[object], list], jobs: Sequence, workers: int, desc:
 
 
 def _ray_task(work: Callable[[object], list], job: object, torch_threads: int | None) -> list:
-    if torch_threads:
-        _set_torch_threads(torch_threads)
+    _init_worker(torch_threads)
     return work(job)
 
 

@@ -3,7 +3,8 @@
 A stage module defines ``run(params, timings) -> summary`` (its work, given the whole
 params.yaml as a dict) and ``main()`` as ``return run_stage(name, run, METRICS)``. The helper
 
-1. sets up logging (``stages.<name>: message`` lines);
+1. sets up logging (``stages.<name>: message`` lines) and glibc's allocator
+   (:func:`pipeline.allocator.keep_freed_memory`);
 2. reads params.yaml (:func:`pipeline.params.load_params`);
 3. calls the body; a bad params.yaml or input (a :class:`pipeline.errors.UserError`, or a
    missing / unreadable path) is printed as one line ``stages.<name>: error: ...`` on
@@ -24,6 +25,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
+from pipeline.allocator import keep_freed_memory
 from pipeline.atomic import atomic_write_text
 from pipeline.errors import run_command
 from pipeline.params import load_params
@@ -44,6 +46,7 @@ def _run(name: str, body: Body, metrics: Path | None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     log = logging.getLogger(f"stages.{name}")
     start = time.perf_counter()
+    keep_freed_memory()
     params = load_params()
     timings: dict[str, float] = {}
     summary = body(params, timings)
