@@ -44,20 +44,22 @@ def render_meshes(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], out: str
     """
     out = Path(out)
     n, s, size = len(panels), SUPERSAMPLE, STILL_PIXELS
-    def bounds(points: np.ndarray) -> np.ndarray:
-        return np.stack([points.min(0), points.max(0)])
-
-    shared = bounds(np.concatenate([p[1] for p in panels])) if shared_box else None
+    # each panel's framed box and face colours, the same for every view row
+    if shared_box:
+        every = np.concatenate([p[1] for p in panels])
+        boxes = [np.stack([every.min(0), every.max(0)])] * n
+    else:
+        boxes = [np.stack([p[1].min(0), p[1].max(0)]) for p in panels]
+    colours = [p[3] if len(p) > 3 else np.tile(SKIN, (len(p[2]), 1)) for p in panels]
     image, draw = canvas(size * n, size * len(views), s)
     inner = size - TITLE_PIXELS  # the mesh's square under the band
     for row, view in enumerate(views):
         light = light_direction(*view)
         for col, panel in enumerate(panels):
             title, v, f = panel[:3]
-            colours = panel[3] if len(panel) > 3 else np.tile(SKIN, (len(f), 1))
-            camera = Camera.framing(bounds(v) if shared is None else shared, view, inner)
+            camera = Camera.framing(boxes[col], view, inner)
             offset = (col * size + TITLE_PIXELS / 2, row * size + TITLE_PIXELS)
-            draw_mesh(draw, camera, v, f, colours, light, offset, s)
+            draw_mesh(draw, camera, v, f, colours[col], light, offset, s)
             if points is not None and points[col] is not None and len(points[col]):
                 xy, _ = camera.project(points[col])
                 for x, y in ((xy + offset) * s).tolist():
