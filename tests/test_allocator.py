@@ -14,6 +14,7 @@ import pytest
 from pipeline.parallel import map_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
+PAGES = 20 * (1 << 20) // 4096  # the 4 KiB pages of one round's 20 MiB
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc",
                                 reason="glibc's allocator only")
@@ -51,15 +52,13 @@ def _rounds_in_fresh_process(keep: bool) -> list[int]:
 
 def test_freed_blocks_are_reused_without_new_page_faults():
     default, kept = _rounds_in_fresh_process(False), _rounds_in_fresh_process(True)
-    pages = 20 * (1 << 20) // 4096
     # the default allocator gives the 20 MiB back to the kernel after each round: every page faults again
-    assert all(n >= pages // 2 for n in default[1:]), default
+    assert all(n >= PAGES // 2 for n in default[1:]), default
     # kept: only the first round touches new pages
-    assert kept[0] >= pages // 2 and all(n < pages // 50 for n in kept[1:]), kept
+    assert kept[0] >= PAGES // 2 and all(n < PAGES // 50 for n in kept[1:]), kept
 
 
 def test_pool_workers_keep_freed_memory_too():
     rows = map_jobs(faults_after_first_round, [0, 1], workers=2, desc="faults", unit="job", sizes=[1, 1])
     assert len(rows) == 2
-    pages = 20 * (1 << 20) // 4096
-    assert all(n < pages // 50 for counts in rows for n in counts), rows
+    assert all(n < PAGES // 50 for counts in rows for n in counts), rows
