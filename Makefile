@@ -48,8 +48,10 @@ $(STAMP): pyproject.toml Makefile
 	$(PY) -c "import torch, open3d, fcl, trimesh, dvc, pandas, pyarrow, skimage, smplx, pipeline"
 	@touch $(STAMP)
 
+# `dvc repro`, with GEARS's arm and the baselines' arm side by side (gears/repro.py: every training
+# on one thread, two at once); plain `dvc repro` gives the same results, one stage at a time
 repro: setup
-	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" dvc repro
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) -m gears.cli repro
 
 # Table 3: every ablation row retrained as a DVC experiment (resumes where it stopped), then the report
 tables: repro

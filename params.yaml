@@ -116,7 +116,9 @@ train_init:
   use_synthetic: true      # false: leave out the synthesized ObMan sequences (Table 3)
   window: 10               # the initializer is per frame: short windows = more varied batches (paper: 30)
   stride: 10               # non-overlapping: each frame once an epoch (paper: 15)
-  threads: 2               # torch threads: both cores (1.3x faster than 1 when nothing else runs; docs/experiments.md)
+  threads: 1               # torch threads: one, as every training: `make repro` runs GEARS's trainings beside the
+                           # baselines' (gears/repro.py), two 1-thread trainings at once do 1.35-1.54x the work of
+                           # one on 2 threads (docs/experiments.md, 12-21); alone, 2 threads are 1.3x faster than 1
   workers: 0               # DataLoader processes
   cache_segments: 1024     # segments kept in memory, their cube points built (~0.4 MB each here; all of
                            # the default data's 556: reading them again each epoch took 13 of 33 s)
@@ -127,7 +129,7 @@ init_joints:
   folds: 2                 # kfold: models trained on the other folds' objects predict each fold
   seed: 0
   chunk_frames: 512
-  threads: 2
+  threads: 1               # as train_init.threads
   device: auto             # the initializer's passes (and the kfold trainings: train_init.device)
   error_scale: 1.0         # diagnosis only (issue 16's ceiling): store truth + this fraction of each error; 1 = as is
 
@@ -148,7 +150,7 @@ train_disp:
   use_synthetic: true
   window: 30
   stride: 15
-  threads: 2
+  threads: 1               # as train_init.threads
   workers: 0
   cache_segments: 1024     # segments kept in memory, their sphere points built (~3.3 MB each at k = 64:
                            # 1.8 GB for all 556; fewer than the segments builds each one again per window)
@@ -253,7 +255,7 @@ baselines:
     t0: 6                  # cosine period (epochs): one decay over the run
     eta_min: 0.0001
     seed: 0
-    threads: 2
+    threads: 1             # as train_init.threads
     mask_threshold: 0.9    # predicted mask probability (pos_weight 6 inflates it); chosen on val
     fit_steps: 40          # Adam steps of the hand fit to the corrected field (wrist kept at the trajectory)
     fit_lr: 0.1
@@ -276,7 +278,7 @@ baselines:
     seed: 0
     select_best: false        # keep the lowest teacher-forced val loss (false: the last epoch; the rollout
                               # error kept falling while that loss rose, chosen on val)
-    threads: 2                # torch threads for training (predict always runs on 1)
+    threads: 1                # torch threads for training, as train_init.threads (predict always runs on 1)
     warmup_steps: 0           # predictions at frame 0 refining the start pose
   grip:
     width: 512               # CNet encoder/decoder width
@@ -303,7 +305,7 @@ baselines:
     lr: 0.001                # Adam
     eta_min: 5.0e-5          # cosine decay over each net's epochs down to this
     seed: 0
-    threads: 2               # torch intra-op threads
+    threads: 1               # torch intra-op threads, as train_init.threads
 
 size_benchmark:
   # The size-generalization benchmark (a stand-in for the paper's Table 2, InterCap's larger objects):

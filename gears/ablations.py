@@ -18,6 +18,7 @@ import hashlib
 import json
 import logging
 import subprocess
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -45,6 +46,9 @@ def run_command(cmd: Sequence[str], cwd: Path) -> str:
     return proc.stdout
 
 
+# rows run at once: each a `dvc exp run --temp` of its own, every training in it on one thread
+# (params.yaml), so two side by side keep this machine's two cores busy (gears/repro.py)
+LANES = 2
 BASELINE_INPUTS = "data/baseline_fits/"
 ROW_SET_PARAMS = tuple(k.split(".", 1)[1] for k, _ in ROW_SETTINGS)   # evaluate params every row sets itself
 
@@ -97,9 +101,11 @@ def select_rows(names: Sequence[str] | None) -> list[Ablation]:
 
 
 def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dvc: str = "dvc",
-                  runner: Callable[[Sequence[str], Path], str] = run_command, target: str = "evaluate") -> list[str]:
-    """Run (or reuse) each selected Table 3 row in the repository ``root``; returns the names
-    of the rows run now. ``runner(cmd, cwd)`` runs a command (tests replace it)."""
+                  runner: Callable[[Sequence[str], Path], str] = run_command, target: str = "evaluate",
+                  lanes: int = LANES) -> list[str]:
+    """Run (or reuse) each selected Table 3 row in the repository ``root``, ``lanes`` rows at
+    once; returns the names of the rows run now, in the rows' order. ``runner(cmd, cwd)`` runs
+    a command (tests replace it; it is called from ``lanes`` threads at once)."""
     root = Path(root)
     rows = select_rows(names)
     base = pipeline_digest(root)
@@ -109,8 +115,9 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
                             f"results)")
     base_scores = full_model_digest(json.loads(segment_scores.read_text()))
     records = root / RECORDS
-    ran = []
-    for row in tqdm(rows, desc="Table 3 rows", unit="row"):
+
+    def one(row: Ablation) -> bool:
+        """Record ``row``, running its experiment unless recorded or already run; True if run."""
         key = row_key(row, base)
         path = records / f"{row.name}.json"
         record = json.loads(path.read_text()) if path.is_file() else None
@@ -119,20 +126,27 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
             if record.get("base_scores") != base_scores:   # a record from before they carried it:
                 # the same key is the same pipeline, so the same full model
                 write_record(path, {**record, "base_scores": base_scores})
-            continue
+            return False
         name = f"table3-{row.name}-{key[:8]}"
         rev = experiment_rev(name, lambda c: runner(c, root))
-        if rev is None:
+        ran = rev is None
+        if ran:
             log.info("%s: dvc exp run %s (%s)", row.name, name, ", ".join(f"{k}={v}" for k, v in row.overrides))
             sets = [a for k, v in row_settings(row) for a in ("-S", f"{k}={param_value(v)}")]
-            runner([dvc, "exp", "run", "--temp", "-n", name, *sets, target], root)
+            runner([dvc, "--wait-for-lock", "exp", "run", "--temp", "-n", name, *sets, target], root)
             rev = experiment_rev(name, lambda c: runner(c, root))
             if rev is None:
                 raise AblationError(f"dvc exp run -n {name} finished but left no experiment ref")
-            ran.append(row.name)
         else:
             log.info("%s: experiment %s already ran, reading it back", row.name, name)
         eval_scores = json.loads(runner(["git", "show", f"{rev}:metrics/eval.json"], root))
         segments = json.loads(runner(["git", "show", f"{rev}:reports/segment_scores.json"], root))
         write_record(path, row_record(row, key, f"{name} ({rev[:12]})", eval_scores, segments, base_scores))
-    return ran
+        return ran
+
+    with ThreadPoolExecutor(max_workers=max(1, lanes)) as pool, \
+            tqdm(total=len(rows), desc="Table 3 rows", unit="row") as bar:
+        futures = [pool.submit(one, row) for row in rows]
+        for future in as_completed(futures):
+            bar.update()
+        return [row.name for row, future in zip(rows, futures) if future.result()]

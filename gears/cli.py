@@ -312,6 +312,16 @@ def cmd_ablations(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_repro(args: argparse.Namespace) -> int:
+    import logging
+
+    from gears.repro import run_repro
+
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    run_repro(".", dvc=args.dvc)
+    return 0
+
+
 def cmd_curve(args: argparse.Namespace) -> int:
     from gears.curves import parse_settings, run_curve
 
@@ -459,6 +469,10 @@ def build_parser() -> argparse.ArgumentParser:
     vw.add_argument("--port", type=int, default=8080, help="port (the next free one when taken)")
     vw.set_defaults(func=cmd_view)
 
+    rp = sub.add_parser("repro", help="dvc repro with GEARS's and the baselines' arms side by side (`make repro`; "
+                                      "plain `dvc repro` gives the same results, one stage at a time)")
+    rp.add_argument("--dvc", default="dvc", help="the dvc command")
+    rp.set_defaults(func=cmd_repro)
     ab = sub.add_parser("ablations", help="the paper's Table 3: each ablation retrained as a DVC experiment "
                                           "(resumable; `make tables`)")
     ab.add_argument("--rows", nargs="+", default=None, help="rows to run (default: all; see --list)")

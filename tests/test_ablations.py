@@ -5,6 +5,7 @@ tests/test_dvc_pipeline.py) and the tables report."""
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -93,8 +94,15 @@ class FakeDvc:
 
     def __init__(self, base_segments: dict, shift: float = 1.0):
         self.commands, self.refs, self.base, self.shift = [], {}, base_segments, shift
+        self.lock = threading.Lock()
 
     def __call__(self, cmd, cwd):
+        if cmd[:2] == ["dvc", "--wait-for-lock"]:   # rows run side by side wait for DVC's lock
+            cmd = ["dvc", *cmd[2:]]
+        with self.lock:
+            return self.answer(cmd)
+
+    def answer(self, cmd):
         self.commands.append(list(cmd))
         if cmd[:3] == ["dvc", "exp", "run"]:
             name = cmd[cmd.index("-n") + 1]
@@ -117,10 +125,10 @@ def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_chan
     root = _repo(tmp_path, base)
     dvc = FakeDvc(base)
     assert run_ablations(root, ["r0", "no_attention"], runner=dvc) == ["r0", "no_attention"]
-    runs = [c for c in dvc.commands if c[:3] == ["dvc", "exp", "run"]]
-    assert runs[0][3:] == ["--temp", "-n", f"table3-r0-{row_key(ROWS[0], pipeline_digest(root))[:8]}",
-                           "-S", "sensor.sphere.radius=0.0", "-S", "evaluate.methods=[]", "evaluate"]
-    assert runs[1][6:8] == ["-S", "train_disp.use_attention=false"]
+    runs = {c[c.index("-n") + 1].split("-")[1]: c for c in dvc.commands if c[:3] == ["dvc", "exp", "run"]}
+    assert runs["r0"][3:] == ["--temp", "-n", f"table3-r0-{row_key(ROWS[0], pipeline_digest(root))[:8]}",
+                              "-S", "sensor.sphere.radius=0.0", "-S", "evaluate.methods=[]", "evaluate"]
+    assert runs["no_attention"][6:8] == ["-S", "train_disp.use_attention=false"] and len(runs) == 2
     records = read_records(root / "reports/ablations")
     assert set(records) == {"r0", "no_attention"}
     # a second run reuses the records: no experiment
@@ -150,6 +158,35 @@ def test_make_tables_runs_each_row_once_resumes_and_reruns_after_a_pipeline_chan
     assert "+1.00 [+1.00, +1.00]" in r0 and "| 11.00 / 9.34 |" in r0
     assert "| w/o attention | stale: recorded against another full model" in text
     assert "| r = 1 cm | not run |" in text
+
+
+def test_make_tables_runs_two_rows_at_once_each_waiting_for_dvc_s_lock(tmp_path):
+    dvc = FakeDvc({"val": _sums({"a": np.full(10, 10.0)})})
+    both_started = threading.Barrier(2, timeout=30)
+    raw, running, most = [], [0], [0]
+
+    def runner(cmd, cwd, pair: bool):
+        if "exp" in cmd and "run" in cmd:
+            with dvc.lock:
+                raw.append(list(cmd))
+                running[0] += 1
+                most[0] = max(most[0], running[0])
+            if pair:
+                both_started.wait()   # broken (the run fails) unless a second row's experiment starts meanwhile
+            with dvc.lock:
+                running[0] -= 1
+        return dvc(cmd, cwd)
+
+    root = _repo(tmp_path, dvc.base)
+    assert run_ablations(root, ["r0", "r1", "r2", "r3"], runner=lambda c, w: runner(c, w, True),
+                         lanes=2) == ["r0", "r1", "r2", "r3"]
+    assert len(raw) == 4 and all(c[:4] == ["dvc", "--wait-for-lock", "exp", "run"] for c in raw) and most[0] == 2
+    assert set(read_records(root / "reports/ablations")) == {"r0", "r1", "r2", "r3"}
+    (tmp_path / "one").mkdir()
+    most[0] = 0
+    assert run_ablations(_repo(tmp_path / "one", dvc.base), ["no_attention", "no_synthetic"],
+                         runner=lambda c, w: runner(c, w, False), lanes=1) == ["no_attention", "no_synthetic"]
+    assert most[0] == 1
 
 
 def test_a_record_made_before_records_named_their_full_model_gets_its_digest_when_reused(tmp_path):
