@@ -17,6 +17,7 @@ from __future__ import annotations
 import io
 import logging
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -29,7 +30,8 @@ from pipeline.errors import UserError
 log = logging.getLogger("gears.repro")
 # each arm's last stages: a name, or a foreach group's name (all of its items)
 ARMS = (("gears", ("fit_mano",)), ("baselines", ("fit_baseline",)))
-PROGRESS_EVERY_S = 20.0   # an arm's progress bars (carriage-return updates) echoed at most this often
+PROGRESS_EVERY_S = 20.0
+ANSI_ESCAPE = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")   # an arm's progress bars (carriage-return updates) echoed at most this often
 
 
 class ReproError(UserError):
@@ -108,14 +110,18 @@ def stage_graph(root: Path) -> dict[str, set[str]]:
 
 
 def _echo(name: str, stream: BinaryIO, out: TextIO, every_s: float) -> None:
-    """Copy a lane's output to ``out``, each line prefixed with ``[name]``; of a progress bar's
-    carriage-return updates, at most one per ``every_s`` seconds."""
+    """Copy a lane's output to ``out``, each line prefixed with ``[name]``; of its progress
+    bars' updates (text after a carriage return, or moved by a cursor escape: tqdm's nested
+    bars), at most one per ``every_s`` seconds, without the escapes."""
     shown = -every_s
+    after_cr = False
     for piece in io.TextIOWrapper(stream, encoding="utf-8", errors="replace", newline=""):
-        text = piece.rstrip("\r\n").strip("\r")
+        progress = after_cr or "\x1b[" in piece
+        after_cr = piece.endswith("\r")
+        text = ANSI_ESCAPE.sub("", piece).strip("\r\n")
         if not text.strip():
             continue
-        if piece.endswith("\r"):          # a progress bar's update
+        if progress or after_cr:
             now = time.monotonic()
             if now - shown < every_s:
                 continue

@@ -61,7 +61,20 @@ def test_this_pipeline_runs_the_data_stages_first_then_gears_beside_the_baseline
 def test_a_lane_echoes_its_lines_prefixed_and_its_progress_bars_sparingly():
     out = io.StringIO()
     _echo("x", io.BytesIO(b"Running stage 'a':\n\r 10%|#|\r 50%|##|\r100%|###|\nlast\r\n"), out, 3600.0)
-    assert out.getvalue() == "[x] Running stage 'a':\n[x]  10%|#|\n[x] 100%|###|\n[x] last\n"
+    assert out.getvalue() == "[x] Running stage 'a':\n[x]  10%|#|\n[x] last\n"
+    # tqdm's nested bars (its bytes for an outer bar of 2 over an inner one of 2, leave=False)
+    nested = (b"\router:   0%|  | 0/2\n\rin:   0%|  | 0/2\x1b[A\n\rin: 100%|##| 2/2 \x1b[A\n\r      \x1b[A"
+              b"\router:  50%|# | 1/2\n\rin:   0%|  | 0/2\x1b[A\n\r      \x1b[A\router: 100%|##| 2/2\n"
+              b"done\n")
+    for every_s, shown in ((3600.0, ["outer:   0%|  | 0/2"]), (0.0, None)):
+        out = io.StringIO()
+        _echo("x", io.BytesIO(nested), out, every_s)
+        lines = out.getvalue().splitlines()
+        assert lines[-1] == "[x] done" and all("\x1b" not in line for line in lines)
+        if shown is not None:
+            assert lines[:-1] == [f"[x] {s}" for s in shown]
+        else:   # unthrottled: every bar state, each once
+            assert "[x] outer: 100%|##| 2/2" in lines and "[x] in: 100%|##| 2/2 " in lines
 
 
 def _toy_project(root: Path) -> None:
