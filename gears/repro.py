@@ -168,7 +168,7 @@ def run_repro(root: str | Path = ".", dvc: str = "dvc", arms: Sequence[tuple[str
         raise
     for echo in echoes:
         echo.join()
-    failed = [f"{name} (exit {code})" for name, code in codes if code != 0]
+    failed = [f"{name} (exit {code}; its lines above start with [{name}])" for name, code in codes if code != 0]
     if failed:
-        raise ReproError(f"dvc repro of the {' and '.join(failed)} arm failed (its [name] lines above)")
+        raise ReproError(f"dvc repro of the {' and the '.join(failed)} arm failed")
     serial(last, "remaining")
