@@ -46,7 +46,7 @@ class InitJointsParams:
     folds: int = 2
     seed: int = 0
     chunk_frames: int = 512
-    threads: int = 2
+    threads: int = 1
     device: str = "auto"
     error_scale: float = 1.0
 

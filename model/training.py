@@ -49,7 +49,7 @@ class InitTrainParams:
     use_synthetic: bool = True
     window: int = 10
     stride: int = 10
-    threads: int = 2
+    threads: int = 1
     workers: int = 0
     cache_segments: int = 1024
     device: str = "auto"
@@ -81,7 +81,7 @@ class DispTrainParams:
     use_synthetic: bool = True
     window: int = 30
     stride: int = 15
-    threads: int = 2
+    threads: int = 1
     workers: int = 0
     cache_segments: int = 1024
     device: str = "auto"

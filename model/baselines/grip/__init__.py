@@ -88,7 +88,7 @@ class Params:
     lr: float = 1e-3
     eta_min: float = 5e-5
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
 
     def __post_init__(self) -> None:
         if not max(self.n_field, self.rnet_verts) <= self.loss_verts:

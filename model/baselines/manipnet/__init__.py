@@ -66,7 +66,7 @@ class Params:
     eta_min: float = 1e-5
     seed: int = 0
     select_best: bool = False         # keep the lowest teacher-forced val loss (False: the last epoch)
-    threads: int = 2
+    threads: int = 1
     warmup_steps: int = 0             # predictions at frame 0 refining the start pose
 
 

@@ -70,7 +70,7 @@ class Params:
     t0: int = 6                         # cosine period (epochs): one decay over the run
     eta_min: float = 1e-4
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
     mask_threshold: float = 0.9         # predicted mask probability (pos_weight 6 inflates it)
     fit_steps: int = 40
     fit_lr: float = 0.1
