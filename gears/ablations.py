@@ -116,6 +116,9 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
     base_scores = full_model_digest(json.loads(segment_scores.read_text()))
     records = root / RECORDS
 
+    def git(cmd: Sequence[str]) -> str:
+        return runner(cmd, root)
+
     def one(row: Ablation) -> bool:
         """Record ``row``, running its experiment unless recorded or already run; True if run."""
         key = row_key(row, base)
@@ -128,13 +131,13 @@ def run_ablations(root: str | Path = ".", names: Sequence[str] | None = None, dv
                 write_record(path, {**record, "base_scores": base_scores})
             return False
         name = f"table3-{row.name}-{key[:8]}"
-        rev = experiment_rev(name, lambda c: runner(c, root))
+        rev = experiment_rev(name, git)
         ran = rev is None
         if ran:
             log.info("%s: dvc exp run %s (%s)", row.name, name, ", ".join(f"{k}={v}" for k, v in row.overrides))
             sets = [a for k, v in row_settings(row) for a in ("-S", f"{k}={param_value(v)}")]
             runner([dvc, "--wait-for-lock", "exp", "run", "--temp", "-n", name, *sets, target], root)
-            rev = experiment_rev(name, lambda c: runner(c, root))
+            rev = experiment_rev(name, git)
             if rev is None:
                 raise AblationError(f"dvc exp run -n {name} finished but left no experiment ref")
         else:

@@ -22,6 +22,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 from typing import BinaryIO, Mapping, Sequence, TextIO
 
@@ -84,10 +85,7 @@ def plan_repro(deps: Mapping[str, set[str]], arms: Sequence[tuple[str, Sequence[
         if not tips:
             raise ReproError(f"dvc.yaml: no stage {' or '.join(heads)} (the {name} arm of gears repro)")
         own.append((name, _ancestors(deps, tips)))
-    counts: dict[str, int] = {}
-    for _, stages in own:
-        for s in stages:
-            counts[s] = counts.get(s, 0) + 1
+    counts = Counter(s for _, stages in own for s in stages)
     first = _ancestors(deps, {s for s, n in counts.items() if n > 1})
     lanes = [(name, [s for s in order if s in stages and s not in first]) for name, stages in own]
     in_lanes = {s for _, stages in lanes for s in stages}
