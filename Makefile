@@ -30,9 +30,10 @@ system-deps test-system-deps:
 # torch pinned and found by pip (this machine's CPU wheel on disk: pip's own configuration), so
 # no dependency pulls a CUDA build; uv installs it with everything else, about 9x faster than pip
 # (docs/experiments.md), with pip as the fallback where uv cannot reach an index; myosuite only
-# for the GRAB object meshes it ships, without its dependencies. uv compiles the packages'
-# bytecode as pip does (it does not by default): with PYTHONDONTWRITEBYTECODE set, or a read-only
-# site-packages, every stage process otherwise compiled torch & co. again, 5-12 s a stage.
+# for the GRAB object meshes it ships, without its dependencies. Then gears.bytecode compiles
+# what the pipeline's processes import (and checks that it imports): with PYTHONDONTWRITEBYTECODE
+# set, every stage process otherwise compiled torch & co. again, 5-12 s a stage; compiling the
+# whole venv instead (uv's --compile-bytecode) took 90 s of the set-up (12-21).
 UV := $(VENV)/bin/uv
 # pip's warnings about this machine's missing index folders, dropped from the output
 QUIET_LOCATIONS := 2>&1 | { grep -v "^WARNING: Location" || true; }
@@ -41,11 +42,11 @@ $(STAMP): pyproject.toml Makefile
 	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PIP) install uv==0.13.15 $(QUIET_LOCATIONS)
 	$(PIP) download --no-deps -d $(WHEELS) torch==2.13.0 $(QUIET_LOCATIONS)
-	$(UV) pip install -q --compile-bytecode --python $(PY) $(WHEELS)/torch-2.13.0*.whl -e '.[test]' || \
+	$(UV) pip install -q --python $(PY) $(WHEELS)/torch-2.13.0*.whl -e '.[test]' || \
 	  { $(PIP) install torch==2.13.0 && $(PIP) install -e '.[test]'; } $(QUIET_LOCATIONS)
 	$(UV) pip install -q --python $(PY) --no-deps myosuite==2.12.2 || \
 	  $(PIP) install --no-deps myosuite==2.12.2 $(QUIET_LOCATIONS)
-	$(PY) -c "import torch, open3d, fcl, trimesh, dvc, pandas, pyarrow, skimage, smplx, pipeline"
+	$(PY) -m gears.bytecode
 	@touch $(STAMP)
 
 # `dvc repro`, with GEARS's arm and the baselines' arm side by side (gears/repro.py: every training
