@@ -1,15 +1,18 @@
-"""``make repro`` / ``gears repro``: ``dvc repro`` with the pipeline's two independent arms side
-by side.
+"""``make repro`` / ``gears repro``: ``dvc repro`` with the pipeline's independent parts side by
+side, two at a time.
 
-GEARS's arm (train_init .. fit_mano) and the baselines' arm (baseline_features .. fit_baseline)
-read only the data stages' outputs and each other's never. On a small CPU each training is
-faster per core on one thread than on two (docs/experiments.md, 12-21: two one-thread
-trainings side by side do 1.35-1.54x the work of one on two threads), so ``gears repro`` runs
-the stages both arms need first, then the two arms as two ``dvc --wait-for-lock repro``
-processes at once (DVC holds its repository lock only while it reads or writes dvc.lock, not
-while a stage's command runs), then the stages that read both. Every stage runs as
-``dvc repro --single-item`` in an order that puts it after every stage it reads, so each is
-skipped, taken from the run cache or run exactly as a plain ``dvc repro`` would.
+The pipeline is cut into jobs (:data:`JOBS`): the data stages; GEARS's trainings; the baselines'
+features and trainings; the baselines' predictions and fits; GEARS's prediction and fit; the
+size benchmark; the pictures; the scores; the report. Each job runs as one ``dvc --wait-for-lock
+repro --single-item`` process over its stages, in an order that puts every stage after every
+stage it reads, as soon as every job it reads from is done, at most :data:`LANES` at once, in
+the order of :data:`JOBS` when more are ready. So each stage is skipped, taken from the run
+cache or run exactly as a plain ``dvc repro`` would, and nothing waits for what it does not
+read: the size benchmark (which needs the trained networks only) runs beside GEARS's fit, the
+pictures beside the scores. DVC holds its repository lock only while it reads or writes
+dvc.lock, not while a stage's command runs. On a small CPU each training is faster per core on
+one thread than on two (docs/experiments.md, 12-21: two one-thread trainings side by side do
+1.35-1.54x the work of one on two threads), so GEARS's trainings run beside the baselines'.
 """
 
 from __future__ import annotations
@@ -17,26 +20,37 @@ from __future__ import annotations
 import io
 import logging
 import os
+import queue
 import re
 import subprocess
 import sys
 import threading
 import time
-from collections import Counter
 from pathlib import Path
 from typing import BinaryIO, Mapping, Sequence, TextIO
 
 from pipeline.errors import UserError
 
 log = logging.getLogger("gears.repro")
-# each arm's last stages: a name, or a foreach group's name (all of its items)
-ARMS = (("gears", ("fit_mano",)), ("baselines", ("fit_baseline",)))
-PROGRESS_EVERY_S = 20.0
-ANSI_ESCAPE = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")   # an arm's progress bars (carriage-return updates) echoed at most this often
+# (job, its last stages: a name, or a foreach group's name for all of its items), in the order
+# they start when several are ready; each job is what its last stages need that no earlier job
+# holds, and a last job ("rest") takes any stage left
+JOBS = (("data", ("cube",)),
+        ("gears", ("train_disp",)),
+        ("baselines", ("train_baseline",)),
+        ("baseline fits", ("fit_baseline",)),
+        ("gears fit", ("fit_mano",)),
+        ("size", ("size_benchmark",)),
+        ("evaluate", ("evaluate",)),
+        ("render", ("render",)),
+        ("tables", ("tables",)))
+LANES = 2
+PROGRESS_EVERY_S = 20.0   # a job's progress-bar updates (after a carriage return) echoed at most this often
+ANSI_ESCAPE = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
 class ReproError(UserError):
-    """A dvc.yaml without an arm's last stages, or a failed ``dvc repro``."""
+    """A dvc.yaml without a job's last stages, or a failed ``dvc repro``."""
 
 
 def _matches(stage: str, head: str) -> bool:
@@ -68,29 +82,36 @@ def _stable_order(deps: Mapping[str, set[str]]) -> list[str]:
     return order
 
 
-def plan_repro(deps: Mapping[str, set[str]], arms: Sequence[tuple[str, Sequence[str]]] = ARMS
-               ) -> tuple[list[str], list[tuple[str, list[str]]], list[str]]:
-    """Split a pipeline into what runs before, beside and after its arms.
+def plan_repro(deps: Mapping[str, set[str]], jobs: Sequence[tuple[str, Sequence[str]]] = JOBS
+               ) -> list[tuple[str, list[str], set[str]]]:
+    """Cut a pipeline into jobs.
 
-    ``deps``: every stage -> the stages whose outputs it reads. ``arms``: (name, last stages),
-    a last stage given by its name or its foreach group's name. Returns ``(first, lanes,
-    last)``: ``first``, every stage that two arms both need (with its ancestors); ``lanes``,
-    (name, stages) per arm: the rest of what its last stages need, so that no lane's stage
-    reads another lane's; ``last``, every other stage. Each list is in an order that puts
-    a stage after every stage it reads; together they hold every stage once."""
+    ``deps``: every stage -> the stages whose outputs it reads. ``jobs``: (name, last stages)
+    in priority order, a last stage given by its name or its foreach group's name. Returns
+    (name, stages, the names of the jobs it reads from) per job that has stages, in that
+    order, then a job "rest" with any stage no job's last stages need. A job's stages are what
+    its last stages need (themselves included) that no earlier job holds, in an order that
+    puts each after every stage it reads; so a job reads only from itself and earlier jobs,
+    and every stage is in exactly one job."""
     order = _stable_order(deps)
-    own: list[tuple[str, set[str]]] = []
-    for name, heads in arms:
+    owner: dict[str, str] = {}
+    plan: list[tuple[str, list[str], set[str]]] = []
+
+    def add(name: str, stages: set[str]) -> None:
+        members = [s for s in order if s in stages and s not in owner]
+        if not members:
+            return
+        owner.update((s, name) for s in members)
+        reads = {owner[d] for s in members for d in deps[s]} - {name}
+        plan.append((name, members, reads))
+
+    for name, heads in jobs:
         tips = {s for s in deps if any(_matches(s, h) for h in heads)}
         if not tips:
-            raise ReproError(f"dvc.yaml: no stage {' or '.join(heads)} (the {name} arm of gears repro)")
-        own.append((name, _ancestors(deps, tips)))
-    counts = Counter(s for _, stages in own for s in stages)
-    first = _ancestors(deps, {s for s, n in counts.items() if n > 1})
-    lanes = [(name, [s for s in order if s in stages and s not in first]) for name, stages in own]
-    in_lanes = {s for _, stages in lanes for s in stages}
-    return ([s for s in order if s in first], lanes,
-            [s for s in order if s not in first and s not in in_lanes])
+            raise ReproError(f"dvc.yaml: no stage {' or '.join(heads)} (the {name} job of gears repro)")
+        add(name, _ancestors(deps, tips))
+    add("rest", set(deps))
+    return plan
 
 
 def stage_graph(root: Path) -> dict[str, set[str]]:
@@ -108,7 +129,7 @@ def stage_graph(root: Path) -> dict[str, set[str]]:
 
 
 def _echo(name: str, stream: BinaryIO, out: TextIO, every_s: float) -> None:
-    """Copy a lane's output to ``out``, each line prefixed with ``[name]``; of its progress
+    """Copy a job's output to ``out``, each line prefixed with ``[name]``; of its progress
     bars' updates (text after a carriage return, or moved by a cursor escape: tqdm's nested
     bars), at most one per ``every_s`` seconds, without the escapes."""
     shown = -every_s
@@ -132,41 +153,57 @@ def _repro(dvc: str, stages: Sequence[str], root: Path, **popen) -> subprocess.P
     return subprocess.Popen([dvc, "--wait-for-lock", "repro", "--single-item", *stages], cwd=root, **popen)
 
 
-def run_repro(root: str | Path = ".", dvc: str = "dvc", arms: Sequence[tuple[str, Sequence[str]]] = ARMS,
-              out: TextIO | None = None) -> None:
-    """Reproduce the pipeline at ``root``: the shared stages, then each arm in its own ``dvc``
-    process, all at once, then the rest. An arm that fails lets the other finish (its results
-    are kept) and then raises ReproError."""
+def run_repro(root: str | Path = ".", dvc: str = "dvc", jobs: Sequence[tuple[str, Sequence[str]]] = JOBS,
+              lanes: int = LANES, out: TextIO | None = None) -> None:
+    """Reproduce the pipeline at ``root``: each job of :func:`plan_repro` in its own ``dvc``
+    process once the jobs it reads from are done, at most ``lanes`` at once, its output lines
+    prefixed with ``[job]``. A job that fails lets the running ones finish (their results are
+    kept), starts nothing new, and then raises ReproError naming it."""
+    if lanes < 1:
+        raise ValueError(f"lanes must be at least 1, got {lanes}")
     root = Path(root)
     out = out or sys.stdout
-    first, lanes, last = plan_repro(stage_graph(root), arms)
-    for what, stages in (("first", first), *((f"arm {n}", s) for n, s in lanes), ("last", last)):
-        log.info("%s: %s", what, " ".join(stages))
-
-    def serial(stages: list[str], what: str) -> None:
-        if stages and _repro(dvc, stages, root).wait() != 0:
-            raise ReproError(f"dvc repro of the {what} stages failed (its output is above)")
-
-    serial(first, "shared")
+    plan = plan_repro(stage_graph(root), jobs)
+    for name, stages, reads in plan:
+        log.info("%s: %s%s", name, " ".join(stages), f" (after {', '.join(sorted(reads))})" if reads else "")
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    procs, echoes = [], []
-    for name, stages in lanes:
-        if not stages:
-            continue
+    finished: queue.Queue[tuple[str, int]] = queue.Queue()
+    pending = list(plan)
+    running: dict[str, tuple[subprocess.Popen, threading.Thread]] = {}
+    done: set[str] = set()
+    failed: list[str] = []
+
+    def start(name: str, stages: list[str]) -> None:
         proc = _repro(dvc, stages, root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env)
-        echo = threading.Thread(target=_echo, args=(name, proc.stdout, out, PROGRESS_EVERY_S), daemon=True)
-        echo.start()
-        procs.append((name, proc))
-        echoes.append(echo)
+
+        def follow() -> None:
+            _echo(name, proc.stdout, out, PROGRESS_EVERY_S)
+            finished.put((name, proc.wait()))
+
+        thread = threading.Thread(target=follow, daemon=True)
+        thread.start()
+        running[name] = (proc, thread)
+
     try:
-        codes = [(name, proc.wait()) for name, proc in procs]
+        while pending or running:
+            if not failed:
+                for job in [j for j in pending if j[2] <= done]:
+                    if len(running) < lanes:
+                        start(job[0], job[1])
+                        pending.remove(job)
+            if not running:
+                break
+            name, code = finished.get()
+            running.pop(name)[1].join()
+            if code == 0:
+                done.add(name)
+            else:
+                failed.append(f"{name} (exit {code}; its lines above start with [{name}])")
     except BaseException:
-        for _, proc in procs:
+        for proc, _ in running.values():
             proc.terminate()
         raise
-    for echo in echoes:
-        echo.join()
-    failed = [f"{name} (exit {code}; its lines above start with [{name}])" for name, code in codes if code != 0]
+    if pending and not failed:   # not reachable: a job reads only from earlier jobs
+        raise ReproError(f"gears repro: the jobs {', '.join(j[0] for j in pending)} could not start")
     if failed:
-        raise ReproError(f"dvc repro of the {' and the '.join(failed)} arm failed")
-    serial(last, "remaining")
+        raise ReproError(f"dvc repro of the {' and the '.join(failed)} job failed")

@@ -1,10 +1,12 @@
-"""`gears repro` (`make repro`): the pipeline split into the shared stages, the two arms run side
-by side and the rest, checked on toy graphs with known answers, on this repository's dvc.yaml,
-and end to end on a tiny DVC project whose two arms can only finish if they run at once."""
+"""`gears repro` (`make repro`): the pipeline cut into jobs that run side by side as soon as what
+they read is done, checked on toy graphs with known answers, on this repository's dvc.yaml, with
+stand-in processes that log when they run, and end to end on a tiny DVC project whose two arms
+can only finish if they run at once."""
 
 from __future__ import annotations
 
 import io
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -16,46 +18,42 @@ from gears.repro import ReproError, _echo, plan_repro, run_repro, stage_graph
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_a_diamond_splits_into_its_source_two_arms_and_its_sink():
+def test_a_job_is_what_its_last_stages_need_that_no_earlier_job_holds():
     deps = {"a": set(), "b1": {"a"}, "c1": {"b1"}, "b2": {"a"}, "c2": {"b2", "a"}, "d": {"c1", "c2"}}
-    first, lanes, last = plan_repro(deps, (("x", ("c1",)), ("y", ("c2",))))
-    assert first == ["a"] and lanes == [("x", ["b1", "c1"]), ("y", ["b2", "c2"])] and last == ["d"]
+    plan = plan_repro(deps, (("src", ("a",)), ("x", ("c1",)), ("y", ("c2",))))
+    assert plan == [("src", ["a"], set()), ("x", ["b1", "c1"], {"src"}), ("y", ["b2", "c2"], {"src"}),
+                    ("rest", ["d"], {"x", "y"})]
+    # without a job of its own, the shared source goes to the first job that needs it
+    plan = plan_repro(deps, (("x", ("c1",)), ("y", ("c2",))))
+    assert plan[:2] == [("x", ["a", "b1", "c1"], set()), ("y", ["b2", "c2"], {"x"})]
 
 
-def test_a_stage_both_arms_need_runs_first_with_its_ancestors_and_foreach_groups_are_heads():
-    deps = {"a": set(), "s": {"a"}, "t": {"s"}, "g": {"t"}, "h@1": {"t"}, "h@2": {"a"}, "z": set()}
-    first, lanes, last = plan_repro(deps, (("x", ("g",)), ("y", ("h",))))
-    assert first == ["a", "s", "t"] and lanes == [("x", ["g"]), ("y", ["h@1", "h@2"])] and last == ["z"]
-
-
-def test_a_stage_read_across_the_arms_runs_first_and_a_missing_arm_is_refused():
+def test_foreach_groups_are_heads_an_empty_job_is_dropped_and_a_missing_head_refused():
+    deps = {"a": set(), "h@1": {"a"}, "h@2": {"a"}, "g": {"h@1"}}
+    plan = plan_repro(deps, (("src", ("a",)), ("hs", ("h",)), ("again", ("h",)), ("g", ("g",))))
+    assert plan == [("src", ["a"], set()), ("hs", ["h@1", "h@2"], {"src"}), ("g", ["g"], {"hs"})]
     with pytest.raises(ReproError, match="no stage q"):
-        plan_repro({"a": set()}, (("x", ("a",)), ("y", ("q",))))
-    # c2 reads c1: as heads of arms c1 and b2 nothing is shared but a
-    deps = {"a": set(), "c1": {"a"}, "b2": {"a"}, "c2": {"b2", "c1"}}
-    first, lanes, _ = plan_repro(deps, (("x", ("c1",)), ("y", ("b2",))))
-    assert first == ["a"] and lanes == [("x", ["c1"]), ("y", ["b2"])]
-    # as heads c1 and c2 both arms need c1: it runs first, not in the other process
-    first, lanes, _ = plan_repro(deps, (("x", ("c1",)), ("y", ("c2",))))
-    assert first == ["a", "c1"] and lanes == [("x", []), ("y", ["b2", "c2"])]
+        plan_repro(deps, (("x", ("a",)), ("y", ("q",))))
 
 
-def test_this_pipeline_runs_the_data_stages_first_then_gears_beside_the_baselines():
+def test_this_pipeline_runs_each_part_once_what_it_reads_is_done():
     deps = stage_graph(ROOT)
-    first, lanes, last = plan_repro(deps)
-    assert set(first) == {"data_sources", "hand_model", "objects", "raw_mocap", "static_grasps", "obman_seqs",
-                          "frames", "cube"}
-    (gears_name, gears), (base_name, baselines) = lanes
-    assert gears_name == "gears" and set(gears) == {"train_init", "init_joints", "sphere", "train_disp", "predict",
-                                                    "fit_mano"}
-    assert base_name == "baselines" and {s.split("@")[0] for s in baselines} == {
-        "baseline_features", "train_baseline", "predict_baseline", "fit_baseline"} and len(baselines) == 12
-    assert set(last) == {"evaluate", "render", "size_benchmark", "tables"}
-    order = first + gears + baselines + last
+    plan = {name: (stages, reads) for name, stages, reads in plan_repro(deps)}
+    assert set(plan["data"][0]) == {"data_sources", "hand_model", "objects", "raw_mocap", "static_grasps",
+                                    "obman_seqs", "frames", "cube"}
+    assert plan["gears"] == (["train_init", "init_joints", "sphere", "train_disp"], {"data"})
+    assert {s.split("@")[0] for s in plan["baselines"][0]} == {"baseline_features", "train_baseline"}
+    assert {s.split("@")[0] for s in plan["baseline fits"][0]} == {"predict_baseline", "fit_baseline"}
+    assert plan["gears fit"] == (["predict", "fit_mano"], {"data", "gears"})
+    # the size benchmark needs the trained networks only, the pictures GEARS's fits only
+    assert plan["size"] == (["size_benchmark"], {"data", "gears", "baselines"})
+    assert plan["render"] == (["render"], {"data", "gears fit"})
+    assert plan["evaluate"] == (["evaluate"], {"data", "gears fit", "baseline fits"})
+    assert plan["tables"] == (["tables"], {"evaluate", "size"}) and "rest" not in plan
+    order = [s for stages, _ in plan.values() for s in stages]
     assert sorted(order) == sorted(deps)
-    for stages in (first + gears, first + baselines, order):
-        for i, s in enumerate(stages):
-            assert deps[s] <= set(stages[:i]), s
+    for i, s in enumerate(order):
+        assert deps[s] <= set(order[:i]), s
 
 
 def test_a_lane_echoes_its_lines_prefixed_and_its_progress_bars_sparingly():
@@ -98,6 +96,9 @@ def _toy_project(root: Path) -> None:
     (root / "flags").mkdir()
 
 
+JOBS = (("src", ("a",)), ("x", ("c1",)), ("y", ("c2",)))
+
+
 def test_the_two_arms_run_at_once_and_a_second_run_has_nothing_to_do(tmp_path):
     from dvc.repo import Repo
 
@@ -105,15 +106,16 @@ def test_the_two_arms_run_at_once_and_a_second_run_has_nothing_to_do(tmp_path):
     _toy_project(tmp_path)
     dvc = str(Path(sys.executable).parent / "dvc")
     out = io.StringIO()
-    run_repro(tmp_path, dvc=dvc, arms=(("x", ("c1",)), ("y", ("c2",))), out=out)
+    run_repro(tmp_path, dvc=dvc, jobs=JOBS, out=out)
     assert (tmp_path / "d.txt").read_text() == "done\ndone" or (tmp_path / "d.txt").read_text() == "donedone"
     lines = out.getvalue().splitlines()
     assert "[x] Running stage 'b1':" in lines and "[y] Running stage 'b2':" in lines
+    assert "[rest] Running stage 'd':" in lines
     # the lock records every stage: a plain dvc repro finds all of them up to date
     with Repo(str(tmp_path)) as repo:
         assert repo.status() == {}
     out = io.StringIO()
-    run_repro(tmp_path, dvc=dvc, arms=(("x", ("c1",)), ("y", ("c2",))), out=out)
+    run_repro(tmp_path, dvc=dvc, jobs=JOBS, out=out)
     assert "Running stage" not in out.getvalue()
 
 
@@ -126,7 +128,7 @@ def test_a_dvc_yaml_dvc_cannot_read_is_one_line_naming_it(tmp_path):
         stage_graph(tmp_path)
 
 
-def test_a_failing_arm_lets_the_other_finish_then_fails_the_run(tmp_path):
+def test_a_failing_job_lets_the_running_one_finish_starts_nothing_after_it_and_fails_the_run(tmp_path):
     from dvc.repo import Repo
 
     Repo.init(str(tmp_path), no_scm=True)
@@ -134,6 +136,57 @@ def test_a_failing_arm_lets_the_other_finish_then_fails_the_run(tmp_path):
     text = (tmp_path / "dvc.yaml").read_text().replace("cp b1.txt c1.txt", "cp no-such-file c1.txt")
     (tmp_path / "dvc.yaml").write_text(text)
     with pytest.raises(ReproError, match="x \\(exit"):
-        run_repro(tmp_path, dvc=str(Path(sys.executable).parent / "dvc"), arms=(("x", ("c1",)), ("y", ("c2",))),
-                  out=io.StringIO())
+        run_repro(tmp_path, dvc=str(Path(sys.executable).parent / "dvc"), jobs=JOBS, out=io.StringIO())
     assert (tmp_path / "c2.txt").is_file() and not (tmp_path / "d.txt").exists()
+
+
+def _fake_dvc(tmp_path: Path, monkeypatch, deps: dict[str, set[str]], waits: dict[str, str]) -> Path:
+    """run_repro over ``deps`` with each job's ``dvc repro`` replaced by a process that logs its
+    start and end (wall clock) to log/<first stage>; a job in ``waits`` ends only once the flag
+    file named there exists, and every job writes its first stage's flag when it starts."""
+    import gears.repro as repro
+
+    (tmp_path / "log").mkdir()
+    script = ("import pathlib, sys, time; log = pathlib.Path(sys.argv[1]); flag = pathlib.Path(sys.argv[2])\n"
+              "log.write_text(f'{time.time()}\\n'); flag.touch(); wait = pathlib.Path(sys.argv[3])\n"
+              "t = time.time() + 60\n"
+              "while sys.argv[3] != '-' and not wait.exists() and time.time() < t: time.sleep(0.02)\n"
+              "time.sleep(0.05); log.write_text(log.read_text() + f'{time.time()}\\n')\n")
+    monkeypatch.setattr(repro, "stage_graph", lambda root: deps)
+
+    def fake(dvc, stages, root, **popen):
+        first = stages[0]
+        wait = str(tmp_path / "flags" / waits[first]) if first in waits else "-"
+        return subprocess.Popen([sys.executable, "-c", script, str(tmp_path / "log" / first),
+                                 str(tmp_path / "flags" / first), wait], **popen)
+
+    (tmp_path / "flags").mkdir()
+    monkeypatch.setattr(repro, "_repro", fake)
+    return tmp_path / "log"
+
+
+def _spans(log: Path) -> dict[str, tuple[float, float]]:
+    return {p.name: tuple(map(float, p.read_text().split())) for p in log.iterdir()}
+
+
+def test_a_job_starts_once_what_it_reads_is_done_not_when_every_earlier_job_is(tmp_path, monkeypatch):
+    # long reads only a; y2 and w come after y1; long ends only once w has started, so the run
+    # finishes only if w runs beside long, before long's job is done
+    deps = {"a": set(), "long": {"a"}, "y1": {"a"}, "y2": {"y1"}, "w": {"y1"}, "z": {"long", "y2"}}
+    jobs = tuple((s, (s,)) for s in ("a", "long", "y1", "y2", "w", "z"))
+    log = _fake_dvc(tmp_path, monkeypatch, deps, {"long": "w"})
+    run_repro(tmp_path, jobs=jobs, lanes=2, out=io.StringIO())
+    span = _spans(log)
+    for job, reads in deps.items():
+        assert all(span[r][1] <= span[job][0] for r in reads), job
+    assert span["w"][0] < span["long"][1]
+    running = [sum(s <= t < e for s, e in span.values()) for t in (s for s, _ in span.values())]
+    assert max(running) == 2
+
+
+def test_one_lane_runs_one_job_at_a_time(tmp_path, monkeypatch):
+    deps = {"a": set(), "b": {"a"}, "c": {"a"}, "d": {"b", "c"}}
+    log = _fake_dvc(tmp_path, monkeypatch, deps, {})
+    run_repro(tmp_path, jobs=tuple((s, (s,)) for s in deps), lanes=1, out=io.StringIO())
+    spans = sorted(_spans(log).values())
+    assert len(spans) == 4 and all(e <= s for (_, e), (s, _) in zip(spans, spans[1:]))
