@@ -469,8 +469,9 @@ def build_parser() -> argparse.ArgumentParser:
     vw.add_argument("--port", type=int, default=8080, help="port (the next free one when taken)")
     vw.set_defaults(func=cmd_view)
 
-    rp = sub.add_parser("repro", help="dvc repro with GEARS's and the baselines' arms side by side (`make repro`; "
-                                      "plain `dvc repro` gives the same results, one stage at a time)")
+    rp = sub.add_parser("repro", help="dvc repro, its independent parts two at a time, each once what it reads is "
+                                      "done (`make repro`; plain `dvc repro` gives the same results, one stage at "
+                                      "a time)")
     rp.add_argument("--dvc", default="dvc", help="the dvc command")
     rp.set_defaults(func=cmd_repro)
     ab = sub.add_parser("ablations", help="the paper's Table 3: each ablation retrained as a DVC experiment "
