@@ -49,8 +49,8 @@ $(STAMP): pyproject.toml Makefile
 	$(PY) -m gears.bytecode
 	@touch $(STAMP)
 
-# `dvc repro`, with GEARS's arm and the baselines' arm side by side (gears/repro.py: every training
-# on one thread, two at once); plain `dvc repro` gives the same results, one stage at a time
+# `dvc repro`, the pipeline's jobs two at a time, each once what it reads is done (gears/repro.py;
+# every training on one thread); plain `dvc repro` gives the same results, one stage at a time
 repro: setup
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(PY) -m gears.cli repro
 

@@ -185,12 +185,11 @@ def run_repro(root: str | Path = ".", dvc: str = "dvc", jobs: Sequence[tuple[str
         running[name] = (proc, thread)
 
     try:
-        while pending or running:
+        while True:
             if not failed:
-                for job in [j for j in pending if j[2] <= done]:
-                    if len(running) < lanes:
-                        start(job[0], job[1])
-                        pending.remove(job)
+                for job in [j for j in pending if j[2] <= done][:lanes - len(running)]:
+                    start(job[0], job[1])
+                    pending.remove(job)
             if not running:
                 break
             name, code = finished.get()
@@ -203,7 +202,7 @@ def run_repro(root: str | Path = ".", dvc: str = "dvc", jobs: Sequence[tuple[str
         for proc, _ in running.values():
             proc.terminate()
         raise
-    if pending and not failed:   # not reachable: a job reads only from earlier jobs
-        raise ReproError(f"gears repro: the jobs {', '.join(j[0] for j in pending)} could not start")
     if failed:
         raise ReproError(f"dvc repro of the {' and the '.join(failed)} job failed")
+    if pending:   # a guard, not a path: plan_repro's jobs read only from earlier jobs
+        raise ReproError(f"gears repro: the jobs {', '.join(j[0] for j in pending)} could not start")
