@@ -99,7 +99,7 @@ class _Penetration:
     rotations: torch.Tensor
     translations: torch.Tensor
     weight: float
-    vertices: _VertexSubset
+    vertices: VertexSubset
 
     def energy(self, model: JointModel, betas: torch.Tensor, full_pose: torch.Tensor,
                transl: torch.Tensor) -> torch.Tensor:
@@ -192,7 +192,7 @@ def _energy(model: JointModel, target_mm: torch.Tensor, betas, orient, pose, tra
 
 
 @dataclass(frozen=True)
-class _VertexSubset:
+class VertexSubset:
     """Some of the hand's vertices, reduced to what skinning them needs: template (P,3),
     shapedirs (P,3,S), posedirs (P,3,135), weights (P,16)."""
 
@@ -202,7 +202,7 @@ class _VertexSubset:
     weights: torch.Tensor
 
     @classmethod
-    def of(cls, hand: HandModel, ids: torch.Tensor) -> "_VertexSubset":
+    def of(cls, hand: HandModel, ids: torch.Tensor) -> "VertexSubset":
         return cls(hand.v_template[ids], hand.shapedirs[ids], hand.posedirs[ids], hand.weights[ids])
 
     def posed(self, model: JointModel, betas: torch.Tensor, full_pose: torch.Tensor,
@@ -218,7 +218,7 @@ class _VertexSubset:
         return skin(shaped, forward_kinematics(rot, rest, PARENTS_16), rest, self.weights) + transl[:, None]
 
 
-def _penetration_grid(obj: ObjectTrack, local_vertices: torch.Tensor) -> DistanceGrid | None:
+def penetration_grid(obj: ObjectTrack, local_vertices: torch.Tensor) -> DistanceGrid | None:
     """The object's distance grid over the box where the hand's vertices (T,V,3, object
     frame) come within ``REACH`` of the object's box; None when they never do."""
     verts = local_vertices.detach().double().reshape(-1, 3).cpu().numpy()
@@ -291,7 +291,7 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
                                        rot, trans)
 
         verts = local_vertices()
-        grid = _penetration_grid(obj, verts)
+        grid = penetration_grid(obj, verts)
         for step in range(penetration_steps if grid is not None else 0):
             if step:
                 verts = local_vertices()
@@ -299,7 +299,7 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
                 ids = torch.nonzero((grid(verts) < REACH).any(0)).reshape(-1)
             if len(ids) == 0:
                 break
-            penetration = _Penetration(grid, rot, trans, weights.penetration, _VertexSubset.of(hand, ids))
+            penetration = _Penetration(grid, rot, trans, weights.penetration, VertexSubset.of(hand, ids))
             opt = lbfgs()
             opt.step(closure)
     betas, orient, pose, transl = (p.detach() for p in params)

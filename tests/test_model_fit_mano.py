@@ -8,7 +8,7 @@ import pytest
 import torch
 import trimesh
 
-from model.fit_mano import FitInputError, FitWeights, JointModel, ObjectTrack, _VertexSubset, fit_mano, posed_joints
+from model.fit_mano import FitInputError, FitWeights, JointModel, ObjectTrack, VertexSubset, fit_mano, posed_joints
 from pipeline.hand.layer import HandModel
 from tests.penetration_cases import cutting_box, max_depth_mm
 
@@ -39,7 +39,7 @@ def test_a_vertex_subset_is_posed_like_the_hand_model(open_hand):
     betas, orient, pose, transl = _sequence(5, seed=2, dtype=torch.float64)
     ids = torch.tensor([0, 17, 400, 1203, hand.v_template.shape[0] - 1])
     expected = hand(orient, pose, betas.expand(5, -1), transl).vertices[:, ids]
-    got = _VertexSubset.of(hand, ids).posed(JointModel.from_hand(hand), betas, torch.cat([orient, pose], -1), transl)
+    got = VertexSubset.of(hand, ids).posed(JointModel.from_hand(hand), betas, torch.cat([orient, pose], -1), transl)
     assert torch.allclose(got, expected, atol=1e-12)
 
 

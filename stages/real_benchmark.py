@@ -1,0 +1,132 @@
+"""DVC stage `real_benchmark`: every Table 1 method on the real captures of the held-out objects
+-> metrics/real_benchmark.json.
+
+The real takes (data/real_mocap, GRAB layout, stage real_mocap) through the dataset's frames
+and cube code (params ``frames``, ``sensor.cube``); GEARS (models/init.pt + models/disp.pt,
+the ``predict`` and ``fit_mano`` params), its initializer alone, each of
+``real_benchmark.methods`` (models/baselines/<method>.pt), the mean training pose of
+data/frames (``baseline``), the real train takes' mean joints (``real_mean``) and the repaired
+truth itself (``truth``) fitted and scored as the evaluate stage does
+(:mod:`model.real_benchmark`). Per split (``real_benchmark.splits``; val for choices, test
+reported): the :func:`model.scoring.summary` of every variant, GEARS's MPJPE over each
+reference's as a ratio with its paired bootstrap interval, and the error per joint and per
+phase (contact / free frames). Work data goes to data/real_benchmark/, replaced whole.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from model.baselines import grip, manipnet, toch  # noqa: F401  (the methods this stage can run)
+from model.baselines.common import load_baseline
+from model.baselines.settings import method_params
+from model.inference_params import inference_params
+from model.predictions import fit_split, mean_train_pose
+from model.real_benchmark import (joint_phase_errors, mean_local_joints, placed_predictions, ratio_bootstrap,
+                                  truth_fits)
+from model.scoring import METRIC_KEYS, score_split, summary
+from model.size_benchmark import GEARS, build_caches, predict_methods
+from model.trained_predictor import load_predictor
+from pipeline.atomic import atomic_dir, atomic_path
+from pipeline.data.sensor_cache import cube_params
+from pipeline.data.splits import TEST_OBJECTS, VAL_OBJECTS
+from pipeline.errors import exit_process
+from pipeline.hand.layer import load_hand_model
+from pipeline.hand.model_file import read_hand_model
+from pipeline.parallel import parallel_params
+from pipeline.params import dataclass_params, hand_model_path, section
+from stages.size_benchmark import frame_params
+from stages.stage import run_stage
+
+REAL_DIR = Path("data/real_mocap")
+FRAMES_DIR = Path("data/frames")
+INIT_MODEL = Path("models/init.pt")
+DISP_MODEL = Path("models/disp.pt")
+BASELINE_MODELS = Path("models/baselines")
+WORK_DIR = Path("data/real_benchmark")
+METRICS = Path("metrics/real_benchmark.json")
+METHODS = ("toch", "manipnet", "grip")
+HELD_OUT = ("val", "test")
+
+
+@dataclass(frozen=True)
+class RealBenchmarkParams:
+    """params.yaml ``real_benchmark``: splits scored (of val, test), the Table 1 baselines
+    scored beside GEARS, the IV voxel pitch (m), processes and torch threads."""
+
+    splits: tuple[str, ...] = HELD_OUT
+    methods: tuple[str, ...] = METHODS
+    iv_pitch: float = 0.005
+    workers: int = 2
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        bad = sorted(set(self.splits) - set(HELD_OUT)) + sorted(set(self.methods) - set(METHODS))
+        if bad or not self.splits:
+            raise ValueError(f"real_benchmark.splits must be among {', '.join(HELD_OUT)} and methods among "
+                             f"{', '.join(METHODS)}; got {bad or list(self.splits)}")
+
+
+def run(params: dict, timings: dict) -> dict:
+    cfg = dataclass_params(RealBenchmarkParams, section(params, "real_benchmark"), "real_benchmark")
+    torch.set_num_threads(cfg.threads)
+    parallel = parallel_params(params)
+    hand_path = hand_model_path(params)
+    predictor = load_predictor(INIT_MODEL, DISP_MODEL, hand_path, params)
+    baselines = {m: (load_baseline(BASELINE_MODELS / f"{m}.pt", m)[0], method_params(params, m)) for m in cfg.methods}
+    fit = dataclasses.replace(inference_params(params).fit, workers=cfg.workers)
+    hand, hand_data = load_hand_model(hand_path), read_hand_model(hand_path)
+    mean_pose = mean_train_pose(FRAMES_DIR)
+    out: dict = {}
+    with atomic_dir(WORK_DIR) as work:
+        t0 = time.perf_counter()
+        table, _ = build_caches(REAL_DIR, hand_path, work, frame_params(params), cube_params(params), cfg.workers,
+                                parallel)
+        real_mean = mean_local_joints(work / "frames", "train")
+        timings["caches"] = round(time.perf_counter() - t0, 1)
+        for split in cfg.splits:
+            t0 = time.perf_counter()
+            part = work / split
+            files = predict_methods(predictor, baselines, hand_path, work / "frames", work / "cube", split, part,
+                                    str(INIT_MODEL), cfg.workers, parallel)
+            files["real_mean"] = placed_predictions(work / "frames", split, "real_mean", real_mean,
+                                                    part / "predictions" / "real_mean.parquet",
+                                                    predictor.sensors.hand_sha256)
+            (part / "fits").mkdir(parents=True, exist_ok=True)
+            fits = []
+            for variant, path in files.items():
+                fits.append(part / "fits" / f"{variant}.parquet")
+                gears = variant == GEARS
+                fit_split(hand, work / "frames", path, split, mean_pose if gears else None, fits[-1], fit,
+                          workers=fit.workers, parallel=parallel,
+                          variants=("full", "init_only") if gears else (variant,))
+            fits.append(truth_fits(hand, work / "frames", split, part / "fits" / "truth.parquet"))
+            variants = ("full", "init_only", "baseline", "real_mean", "truth", *cfg.methods)
+            scores = score_split(hand_data, work / "frames", fits, split, cfg.iv_pitch, variants, workers=cfg.workers,
+                                 threads=cfg.threads, parallel=parallel)
+            with atomic_path(part / "scores.parquet") as tmp:
+                scores[["variant", "sequence", "object", "frames", *METRIC_KEYS]].to_parquet(tmp, index=False)
+            out[split] = {**summary(scores),
+                          "full_over": {ref: ratio_bootstrap(scores, "full", ref)
+                                        for ref in ("baseline", "init_only", "real_mean")},
+                          "where": joint_phase_errors(work / "frames", [f for f in fits], scores, split)}
+            timings[split] = round(time.perf_counter() - t0, 1)
+    counts = table.groupby("split")["frames"].agg(["count", "sum"])
+    out["segments"] = {s: {"segments": int(counts.loc[s, "count"]), "frames": int(counts.loc[s, "sum"])}
+                       for s in counts.index}
+    out["objects"] = {"val": list(VAL_OBJECTS), "test": list(TEST_OBJECTS)}
+    out["iv_pitch_m"] = cfg.iv_pitch
+    return out
+
+
+def main() -> int:
+    return run_stage("real_benchmark", run, METRICS)
+
+
+if __name__ == "__main__":
+    exit_process(main())
