@@ -325,3 +325,36 @@ size_benchmark:
   methods: [grip, manipnet] # baselines scored beside GEARS (each needs models/baselines/<method>.pt)
   workers: 2                # processes: synthesis, frames, cube, features, fit, scoring
   threads: 1                # torch threads per process
+
+# Real captures (stage real_mocap): the MyoDM takes myosuite ships -- real GRAB motion retargeted to its
+# MyoHand, 95 right-hand takes at 50 Hz -- with the project's hand fitted per take and contact-repaired
+# (model/real_takes.py, model/contact_repair.py), written as GRAB-format data in data/real_mocap/.
+real_mocap:
+  source: myosuite          # myosuite (the installed package's takes, read in place) | folder (root: MyoHand_<object>_<action>.npz)
+  root: null                # the takes' folder when source is folder
+  takes: null               # take names (<object>_<action>) to convert; null: every take
+  skip_bad: false           # true: a bad take is reported in one line and left out (false: it stops the stage)
+  fps: 30.0                 # output rate (the takes' 50 Hz resampled: linear / SLERP)
+  fit_iterations: 5         # L-BFGS outer steps of the joint fit (one shape per take)
+  betas: 1000.0             # the joint fit's regularizer weights, as fit_mano's (mm^2 energy; model/fit_mano.py)
+  pose: 0.01
+  smooth: 0.1
+  accel: 0.01
+  contact_mm: 5.0           # repair: a finger pad this near the surface (or inside) in the joint fit is a contact kept on it
+  penetration: 30.0         # repair: weight of each vertex's depth inside the object (mm^2 per vertex and frame)
+  contact: 30.0             # repair: weight of a contact pad's distance to the surface (mm^2 per finger and frame)
+  repair_steps: 4           # repair: L-BFGS outer steps (0: no repair, the joint fit as is)
+  kept_mm: 2.0              # report: a contact is kept when its pad ends within this of the surface
+  contact_threshold: 0.003  # m: GRAB contact map (object vertices this near the hand), as the synthesizer's
+  workers: 2
+  threads: 1
+
+# The real-motion benchmark (stage real_benchmark): every Table 1 method on data/real_mocap's takes of
+# the held-out objects, through the dataset's frames / sensor.cube / predict / fit_mano code and the
+# evaluate stage's scoring (model/real_benchmark.py). val for choices, test reported.
+real_benchmark:
+  splits: [val, test]
+  methods: [toch, manipnet, grip]  # the Table 1 baselines scored beside GEARS
+  iv_pitch: 0.005           # m, as evaluate
+  workers: 2
+  threads: 1
