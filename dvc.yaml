@@ -1621,6 +1621,7 @@ stages:
     - reports/segment_scores.json
     - reports/ablations
     - metrics/size_benchmark.json
+    - metrics/real_benchmark.json
     params:
     - train_init
     - train_disp

@@ -90,8 +90,79 @@ def table2(size_scores: dict) -> str:
     return "\n".join(lines)
 
 
+REAL_ROWS = (("full", "GEARS"), ("init_only", "GEARS initializer only"), ("grip", "GRIP"), ("toch", "TOCH"),
+             ("manipnet", "ManipNet"), ("baseline", "mean training pose at the wrist"),
+             ("real_mean", "real train takes' mean joints at the wrist"), ("truth", "the repaired truth itself"))
+REAL_LABELS = dict(REAL_ROWS)
+JOINT_GROUPS = (("wrist", (0,)), ("finger bases", (1, 4, 7, 10, 13)), ("middle joints", (2, 5, 8, 11, 14)),
+                ("distal joints", (3, 6, 9, 12, 15)), ("tips", (16, 17, 18, 19, 20)))
+
+
+def _interval(x: dict | None, d: int) -> str:
+    return "–" if not x or x.get("diff") is None else f"{x['diff']:+.{d}f} [{x['ci95'][0]:+.{d}f}, {x['ci95'][1]:+.{d}f}]"
+
+
+def real_table(split_scores: dict) -> str:
+    """Markdown: every method and reference of the real benchmark (one split of
+    metrics/real_benchmark.json): the four metrics, MPJPE minus GEARS's with its interval, and
+    MPJPE in the truth's contact frames and in the others."""
+    lines = ["| method | " + " | ".join(label for _, label, _, _ in METRICS) + " | MPJPE − GEARS | "
+             "MPJPE contact / free frames |", "|" + "---|" * (3 + len(METRICS))]
+    for name, label in REAL_ROWS:
+        if name not in split_scores:
+            continue
+        m = split_scores[name]
+        diff = split_scores.get("minus_full", {}).get(name, {}).get("mpjpe_mm") if name != "full" else None
+        phase = split_scores.get("where", {}).get(name, {}).get("phase_mm", {})
+        lines.append(f"| {label} | " + " | ".join(_cell(m[k], d) for k, _, d, _ in METRICS) + f" | {_interval(diff, 2)} | "
+                     f"{_cell(phase.get('contact'), 2)} / {_cell(phase.get('free'), 2)} |")
+    return "\n".join(lines)
+
+
+def real_ratios(split_scores: dict) -> str:
+    """Markdown: GEARS's MPJPE over each reference's, with the paired bootstrap interval."""
+    lines = ["| GEARS's MPJPE over | ratio [95 % interval] |", "|---|---|"]
+    for ref, x in split_scores.get("full_over", {}).items():
+        if x["ratio"] is not None:
+            lines.append(f"| {REAL_LABELS.get(ref, ref)} | {x['ratio']:.3f} [{x['ci95'][0]:.3f}, {x['ci95'][1]:.3f}] |")
+    return "\n".join(lines)
+
+
+def real_joints(split_scores: dict) -> str:
+    """Markdown: each method's mean joint error (mm) per joint group (wrist, finger bases,
+    middle and distal joints, tips)."""
+    where = split_scores.get("where", {})
+    lines = ["| method | " + " | ".join(g for g, _ in JOINT_GROUPS) + " |", "|" + "---|" * (1 + len(JOINT_GROUPS))]
+    for name, label in REAL_ROWS:
+        if name in where and name != "truth":
+            per = where[name]["per_joint_mm"]
+            lines.append(f"| {label} | " + " | ".join(f"{sum(per[j] for j in js) / len(js):.1f}" for _, js in JOINT_GROUPS)
+                         + " |")
+    return "\n".join(lines)
+
+
+def real_section(real_scores: dict, final_split: str = "test") -> list[str]:
+    """The real-motion part of the report (metrics/real_benchmark.json): per split, the table,
+    the ratios and where the error sits."""
+    parts = ["## Real motion: GRAB captures of the held-out objects (the real benchmark)", "",
+             "The real GRAB takes myosuite ships, retargeted to its MyoHand (`real_mocap` stage: forward kinematics, "
+             "the project's hand fitted per take and contact-repaired), scored by `real_benchmark` with the networks and "
+             "fit above. Every method is given the wrist and the object, none the subject's shape; the truth row is the "
+             "repaired capture scored against itself (its own PD / IV; MPJPE 0 checks the scoring). Intervals: 95 % "
+             "paired bootstrap over segments.", ""]
+    for split in [final_split] + [s for s in ("val", "test") if s != final_split]:
+        if split not in real_scores:
+            continue
+        s = real_scores[split]
+        parts += [f"### Real motion ({split}: {s['sequences']} segments, {s['frames']} frames; C-IoU over "
+                  f"{s['ciou_frames']['count']} contact frames)", "", real_table(s), "", real_ratios(s), "",
+                  f"Mean joint error per joint group ({split}, mm):", "", real_joints(s), ""]
+    return parts
+
+
 def report(scores: dict, settings: dict[str, dict], final_split: str = "test", records: dict | None = None,
-           segments: dict | None = None, size_scores: dict | None = None, base_scores: str = "") -> str:
+           segments: dict | None = None, size_scores: dict | None = None, base_scores: str = "",
+           real_scores: dict | None = None) -> str:
     """The whole reports/tables.md: Table 1 and the ordering test on ``final_split`` (the
     paper's tables are on test) and on val (where every choice was made), Table 3 from the
     ablation ``records`` against this run's full model (``segments``: reports/segment_scores.json;
@@ -116,6 +187,8 @@ def report(scores: dict, settings: dict[str, dict], final_split: str = "test", r
                   "dataset's generator (`size_benchmark` stage). The paper's Table 2 is InterCap's larger objects, "
                   "whose numbers stand beside ours; few segments per group, so read the intervals.", "",
                   table2(size_scores), ""]
+    if real_scores:
+        parts += real_section(real_scores, final_split)
     parts += ["## Table 3: ablations (`make tables`)", ""]
     if not records:
         parts += ["Not run yet: `make tables` retrains every row (about 2 hours on 2 cores) and records it in "

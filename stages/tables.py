@@ -3,7 +3,8 @@
 Table 1 (GEARS, GRIP, TOCH, ManipNet, GEARS's initializer and the mean pose) and the
 ordering test (each method minus GEARS, 95 % paired bootstrap interval) for every split of
 metrics/eval.json, beside the paper's GRAB numbers (:mod:`model.report_tables`); the Table 2
-stand-in from metrics/size_benchmark.json (GEARS, GRIP, ManipNet on larger objects); Table 3
+stand-in from metrics/size_benchmark.json (GEARS, GRIP, ManipNet on larger objects); the real
+motion benchmark from metrics/real_benchmark.json (every method on real GRAB captures); Table 3
 from the rows ``make tables`` recorded in reports/ablations/ (:mod:`model.ablations`; it
 re-runs a row whose record was made for another upstream pipeline), each against this run's
 full model (reports/segment_scores.json); the params behind each row.
@@ -25,6 +26,7 @@ from stages.stage import run_stage
 EVAL = Path("metrics/eval.json")
 SEGMENT_SCORES = Path("reports/segment_scores.json")
 SIZE = Path("metrics/size_benchmark.json")
+REAL = Path("metrics/real_benchmark.json")
 ABLATIONS = Path("reports/ablations")
 REPORT = Path("reports/tables.md")
 PLOTS = Path("reports/plots")
@@ -37,12 +39,14 @@ def run(params: dict, timings: dict) -> None:
     segments = json.loads(SEGMENT_SCORES.read_text()) if SEGMENT_SCORES.is_file() else None
     records = read_records(ABLATIONS)
     size_scores = json.loads(SIZE.read_text()) if SIZE.is_file() else None
+    real_scores = json.loads(REAL.read_text()) if REAL.is_file() else None
     gears = {k: params.get(k) for k in ("train_init", "train_disp", "predict", "fit_mano")}
     settings = {"full": gears,
                 **{m: {**params.get("baseline_features", {}).get(m, {}), **params.get("baselines", {}).get(m, {})}
                    for m in METHODS}}
     atomic_write_text(REPORT, report(scores, settings, records=records, segments=segments,
-                                     size_scores=size_scores, base_scores=full_model_digest(segments) if segments else ""))
+                                     size_scores=size_scores, base_scores=full_model_digest(segments) if segments else "",
+                                     real_scores=real_scores))
     with atomic_dir(PLOTS) as tmp:
         for split, s in scores.items():
             table_plot(s, tmp / f"table1_{split}.png", f"Table 1 on the {split} objects (bars: 95 % interval of the "

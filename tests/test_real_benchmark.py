@@ -1,0 +1,153 @@
+"""The real-motion stages end to end in a tiny project (stages/real_mocap.py, stages/real_benchmark.py,
+model/real_benchmark.py): three real takes (a val, a test and a train object) converted, then
+scored with stand-in GEARS networks; the truth scores itself exactly, every reference is there,
+and a bad take stops the conversion with one line naming it (or is skipped and listed)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import yaml
+
+from model.model_io import save_model
+from model.real_benchmark import placed_predictions, ratio_bootstrap, template_betas
+from model.scoring import METRIC_KEYS
+from pipeline.data.frames import FrameParams
+from pipeline.data.frames_build import build_frames
+from pipeline.data.myodm.takes import myodm_data_dir
+from pipeline.data.objects import grab_objects, write_library
+from pipeline.hand.layer import HandModel
+from pipeline.hand.lbs import blend_shapes
+from tests.oracle_models import oracle_init_net, oracle_inputs, zero_disp_net
+
+ROOT = Path(__file__).resolve().parents[1]
+CENTER = (-0.08, -0.01, 0.02)
+TAKES = ["apple_lift", "cubesmall_lift", "mug_lift"]
+
+
+def _params(open_hand_path, **real):
+    return {"hand": {"model_path": str(open_hand_path)},
+            "frames": {"fps": 30, "workers": 1, "obman_roots": [], "min_frames": 20},
+            "sensor": {"cube": {"side": 0.18, "center": list(CENTER), "n_points": 300, "sample_points": 2048,
+                                "max_wrist_distance": 0.2, "seed": 0, "workers": 1},
+                       "sphere": {"radius": 0.025, "k": 32}},
+            "predict": {"threads": 1}, "fit_mano": {"iterations": 2, "penetration_steps": 1, "workers": 1},
+            "real_mocap": {"takes": TAKES, "fit_iterations": 3, "repair_steps": 2, "workers": 1, **real},
+            "real_benchmark": {"methods": [], "workers": 1}}
+
+
+def _run(root: Path, module: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", module], cwd=root, env=env, capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory, open_hand, open_hand_path, tiny_mocap):
+    """A project with the three takes' objects as its library, a synthetic frames cache for
+    the mean training pose (tiny_mocap's), and stand-in networks (a fixed, slightly small flat
+    hand; no displacement)."""
+    root = tmp_path_factory.mktemp("real_project")
+    write_library(grab_objects(["apple", "cubesmall", "mug"]), root / "data" / "objects", 2048, 0)
+    build_frames({str(tiny_mocap): "mocap"}, open_hand_path, root / "data" / "frames", FrameParams(), 1)
+    hand = HandModel(open_hand)
+    local = zero_disp_net(hand).template_joints.numpy() * 0.95
+    init, disp = oracle_init_net(local), zero_disp_net(hand)
+    save_model(init, root / "models" / "init.pt",
+               oracle_inputs(init, open_hand_path, sample_points=2048, center=CENTER, cube_points=64))
+    save_model(disp, root / "models" / "disp.pt", oracle_inputs(disp, open_hand_path, sample_points=2048, sphere_k=32))
+    (root / "params.yaml").write_text(yaml.safe_dump(_params(open_hand_path)))
+    for module in ("stages.real_mocap", "stages.real_benchmark"):
+        done = _run(root, module)
+        assert done.returncode == 0, done.stderr[-3000:]
+    return root
+
+
+def test_the_conversion_writes_every_take_with_its_report(project):
+    manifest = pd.read_parquet(project / "data" / "real_mocap" / "manifest.parquet")
+    assert list(manifest["take"]) == TAKES and list(manifest["split"]) == ["val", "train", "test"]
+    assert (manifest["frames"] == np.floor((manifest["frames_in"] - 1) * 30 / 50 + 1e-9) + 1).all()
+    metrics = json.loads((project / "metrics" / "real_mocap.json").read_text())
+    assert metrics["takes"] == 3 and metrics["skipped"] == []
+    assert metrics["pd_mm"]["repaired"] < metrics["pd_mm"]["fit"]
+    assert metrics["residual_mm"]["fit"] < 5.0          # the hand fits the MyoHand's joints to a few mm
+    assert sorted(p.name for p in (project / "data" / "real_mocap" / "grab" / "s_myo").iterdir()) == \
+        [f"{t}.npz" for t in TAKES]
+
+
+def test_the_benchmark_scores_every_reference_and_the_truth_exactly(project):
+    out = json.loads((project / "metrics" / "real_benchmark.json").read_text())
+    for split in ("val", "test"):
+        res = out[split]
+        for variant in ("full", "init_only", "baseline", "real_mean", "truth"):
+            assert set(METRIC_KEYS) <= set(res[variant]), (split, variant)
+        assert res["truth"]["mpjpe_mm"] < 0.01 and res["truth"]["ciou_pct"] == 100.0   # the truth is what was written
+        assert res["full"]["mpjpe_mm"] > 5.0               # the stand-in flat hand is not the people's grasp
+        ratio = res["full_over"]["baseline"]
+        assert ratio["ratio"] == pytest.approx(res["full"]["mpjpe_mm"] / res["baseline"]["mpjpe_mm"], rel=1e-3)
+        assert len(res["where"]["full"]["per_joint_mm"]) == 21
+        phases = res["where"]["full"]["phase_mm"]
+        assert phases["contact_frames"] + phases["free_frames"] == res["frames"]
+    assert out["segments"]["train"]["segments"] == 1    # cubesmall_lift: the real train takes' mean joints
+
+
+def test_a_bad_take_stops_the_conversion_in_one_line_or_is_skipped(project, tmp_path, open_hand_path):
+    takes = tmp_path / "takes"
+    takes.mkdir()
+    shutil.copy(myodm_data_dir() / "MyoHand_apple_lift.npz", takes)
+    (takes / "MyoHand_mug_lift.npz").write_bytes(b"not a zip")
+    work = tmp_path / "proj"
+    (work / "data").mkdir(parents=True)
+    (work / "data" / "objects").symlink_to(project / "data" / "objects")
+    (work / "params.yaml").write_text(yaml.safe_dump(_params(open_hand_path, source="folder", root=str(takes),
+                                                             takes=["apple_lift", "mug_lift"])))
+    done = _run(work, "stages.real_mocap")
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert lines[-1].startswith("stages.real_mocap: error:") and "MyoHand_mug_lift.npz: unreadable take" in lines[-1]
+    assert "Traceback" not in done.stderr and not (work / "data" / "real_mocap").exists()
+    (work / "params.yaml").write_text(yaml.safe_dump(_params(open_hand_path, source="folder", root=str(takes),
+                                                             takes=["apple_lift", "mug_lift"], skip_bad=True)))
+    done = _run(work, "stages.real_mocap")
+    assert done.returncode == 0, done.stderr[-2000:]
+    metrics = json.loads((work / "metrics" / "real_mocap.json").read_text())
+    assert metrics["takes"] == 1 and len(metrics["skipped"]) == 1 and "MyoHand_mug_lift.npz" in metrics["skipped"][0]
+
+
+def test_template_betas_recover_a_shape_exactly(open_hand):
+    hand = HandModel(open_hand, dtype=torch.float64)
+    betas = torch.tensor([-0.85, -1.4, 0.2, 0.5, 0, 0, 0.3, 0, 0, -0.1], dtype=torch.float64)
+    template = hand.v_template + blend_shapes(betas[None], hand.shapedirs)[0]
+    np.testing.assert_allclose(template_betas(hand, template.numpy()), betas.numpy(), atol=1e-9)
+
+
+def test_ratio_bootstrap_of_a_constant_ratio_is_that_ratio_with_no_spread():
+    def row(variant, seq, values):
+        v = np.asarray(values, float)
+        return {"variant": variant, "sequence": seq, "object": "o", "frames": len(v),
+                **{f"{k}_per_frame": v for k in METRIC_KEYS}, **{k: v.mean() for k in METRIC_KEYS}}
+    scores = pd.DataFrame([row("full", "a", [1, 2]), row("baseline", "a", [2, 4]),
+                           row("full", "b", [3.0]), row("baseline", "b", [6.0])])
+    assert ratio_bootstrap(scores, "full", "baseline") == {"ratio": 0.5, "ci95": [0.5, 0.5]}
+
+
+def test_the_report_shows_every_row_its_interval_and_the_ratios(project):
+    from model.report_tables import real_section
+    out = json.loads((project / "metrics" / "real_benchmark.json").read_text())
+    text = "\n".join(real_section(out))
+    assert text.index("### Real motion (test") < text.index("### Real motion (val")
+    for label in ("GEARS initializer only", "mean training pose at the wrist", "real train takes' mean joints",
+                  "the repaired truth itself"):
+        assert label in text
+    full, base = out["test"]["full"]["mpjpe_mm"], out["test"]["baseline"]["mpjpe_mm"]
+    diff = out["test"]["minus_full"]["baseline"]["mpjpe_mm"]
+    assert f"| {full:.2f} |" in text and f"{diff['diff']:+.2f} [{diff['ci95'][0]:+.2f}, {diff['ci95'][1]:+.2f}]" in text
+    assert f"{out['test']['full_over']['baseline']['ratio']:.3f}" in text and base > 0
