@@ -1307,11 +1307,13 @@ stages:
     - model/baselines/toch/field.py
     - model/baselines/toch/fit.py
     - model/baselines/toch/net.py
+    - model/contact_repair.py
     - model/dataset.py
     - model/device.py
     - model/disp_net.py
     - model/distributed.py
     - model/fit_mano.py
+    - model/grasp_statistics.py
     - model/inference_params.py
     - model/init_net.py
     - model/model_inputs.py
@@ -1417,6 +1419,7 @@ stages:
     - baselines.grip
     outs:
     - data/real_benchmark
+    - plots/real_benchmark
     metrics:
     - metrics/real_benchmark.json:
         cache: false

@@ -356,5 +356,7 @@ real_benchmark:
   splits: [val, test]
   methods: [toch, manipnet, grip]  # the Table 1 baselines scored beside GEARS
   iv_pitch: 0.005           # m, as evaluate
+  grasp_segments: 120       # grasp comparison: at most this many synthetic training segments (data/frames, origin mocap)
+  grasp_stride: 3           # ... every 3rd frame of each (the real takes: every frame)
   workers: 2
   threads: 1

@@ -10,7 +10,9 @@ truth itself (``truth``) fitted and scored as the evaluate stage does
 (:mod:`model.real_benchmark`). Per split (``real_benchmark.splits``; val for choices, test
 reported): the :func:`model.scoring.summary` of every variant, GEARS's MPJPE over each
 reference's as a ratio with its paired bootstrap interval, and the error per joint and per
-phase (contact / free frames). Work data goes to data/real_benchmark/, replaced whole.
+phase (contact / free frames). ``grasps``: the real takes' grasps against the synthetic
+training data's, a distance per statistic (:mod:`model.grasp_statistics`), drawn in
+plots/real_benchmark/grasps.png. Work data goes to data/real_benchmark/, replaced whole.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import torch
 from model.baselines import grip, manipnet, toch  # noqa: F401  (the methods this stage can run)
 from model.baselines.common import load_baseline
 from model.baselines.settings import method_params
+from model.grasp_statistics import collect, compare, comparison_plot, grasp_statistics, sample_segments
 from model.inference_params import inference_params
 from model.predictions import fit_split, mean_train_pose
 from model.real_benchmark import (joint_phase_errors, mean_local_joints, placed_predictions, ratio_bootstrap,
@@ -49,6 +52,7 @@ INIT_MODEL = Path("models/init.pt")
 DISP_MODEL = Path("models/disp.pt")
 BASELINE_MODELS = Path("models/baselines")
 WORK_DIR = Path("data/real_benchmark")
+GRASP_PLOT = Path("plots/real_benchmark/grasps.png")
 METRICS = Path("metrics/real_benchmark.json")
 METHODS = ("toch", "manipnet", "grip")
 HELD_OUT = ("val", "test")
@@ -57,11 +61,14 @@ HELD_OUT = ("val", "test")
 @dataclass(frozen=True)
 class RealBenchmarkParams:
     """params.yaml ``real_benchmark``: splits scored (of val, test), the Table 1 baselines
-    scored beside GEARS, the IV voxel pitch (m), processes and torch threads."""
+    scored beside GEARS, the IV voxel pitch (m), the synthetic training segments (at most) and
+    the frame stride of the grasp comparison, processes and torch threads."""
 
     splits: tuple[str, ...] = HELD_OUT
     methods: tuple[str, ...] = METHODS
     iv_pitch: float = 0.005
+    grasp_segments: int = 120
+    grasp_stride: int = 3
     workers: int = 2
     threads: int = 1
 
@@ -116,6 +123,16 @@ def run(params: dict, timings: dict) -> dict:
                                         for ref in ("baseline", "init_only", "real_mean")},
                           "where": joint_phase_errors(work / "frames", [f for f in fits], scores, split)}
             timings[split] = round(time.perf_counter() - t0, 1)
+        t0 = time.perf_counter()
+        synthetic = sample_segments(FRAMES_DIR, "train", "mocap", cfg.grasp_segments)
+        grasps = compare(grasp_statistics(collect(hand_data, FRAMES_DIR, synthetic, cfg.grasp_stride)),
+                         grasp_statistics(collect(hand_data, work / "frames", sample_segments(work / "frames"))))
+        comparison_plot(grasps, GRASP_PLOT, ("synthetic", "real"),
+                        f"Grasps of the synthetic training data ({len(synthetic)} segments) and the real takes")
+        out["grasps"] = {"synthetic_segments": len(synthetic),
+                         "rows": [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
+                                  for r in grasps.to_dict("records")]}
+        timings["grasps"] = round(time.perf_counter() - t0, 1)
     counts = table.groupby("split")["frames"].agg(["count", "sum"])
     out["segments"] = {s: {"segments": int(counts.loc[s, "count"]), "frames": int(counts.loc[s, "sum"])}
                        for s in counts.index}

@@ -97,6 +97,10 @@ def test_the_benchmark_scores_every_reference_and_the_truth_exactly(project):
         phases = res["where"]["full"]["phase_mm"]
         assert phases["contact_frames"] + phases["free_frames"] == res["frames"]
     assert out["segments"]["train"]["segments"] == 1    # cubesmall_lift: the real train takes' mean joints
+    rows = {r["statistic"]: r for r in out["grasps"]["rows"]}
+    assert {"touch_thumb_pct", "aperture_ratio", "object_in_wrist_mm", "tip_distance_contact_mm"} <= set(rows)
+    assert all(r["distance"] is None or r["distance"] >= 0 for r in rows.values())
+    assert (project / "plots" / "real_benchmark" / "grasps.png").stat().st_size > 10_000
 
 
 def test_a_bad_take_stops_the_conversion_in_one_line_or_is_skipped(project, tmp_path, open_hand_path):
@@ -151,3 +155,37 @@ def test_the_report_shows_every_row_its_interval_and_the_ratios(project):
     diff = out["test"]["minus_full"]["baseline"]["mpjpe_mm"]
     assert f"| {full:.2f} |" in text and f"{diff['diff']:+.2f} [{diff['ci95'][0]:+.2f}, {diff['ci95'][1]:+.2f}]" in text
     assert f"{out['test']['full_over']['baseline']['ratio']:.3f}" in text and base > 0
+
+
+def _segment(contact, touch_index=True):
+    """A hand-made segment_grasp result: F frames, the given contact flags, the index pad touching
+    in every contact frame (and nothing else), tips 1 cm away in contact and 10 cm before."""
+    contact = np.asarray(contact, bool)
+    f = len(contact)
+    touch = np.zeros((f, 5), bool)
+    touch[:, 1] = contact & touch_index
+    tip = np.where(contact[:, None], 0.01, 0.1) * np.ones((f, 5))
+    return {"contact": contact, "touch": touch, "object_in_wrist": np.tile([-0.1, -0.05, 0.0], (f, 1)),
+            "joints_local": np.zeros((f, 21, 3)), "flexion": np.ones((f, 5)), "tip_d": tip,
+            "joint_d": np.repeat(tip[:, :1], 21, 1), "first_contact": int(np.argmax(contact)) if contact.any() else -1,
+            "aperture_ratio": 0.5}
+
+
+def test_grasp_statistics_count_contact_frames_and_phases_as_defined():
+    from model.grasp_statistics import grasp_statistics
+    stats = grasp_statistics([_segment([0, 0, 1, 1]), _segment([0, 1, 0])])
+    assert stats["touch_index_pct"].tolist() == [100.0, 100.0, 100.0] and stats["touch_thumb_pct"].sum() == 0
+    assert stats["fingers_touching"].tolist() == [1.0, 1.0, 1.0]
+    np.testing.assert_allclose(stats["tip_distance_approach_mm"], [100.0] * 3)   # frames before each first contact
+    np.testing.assert_allclose(stats["tip_distance_contact_mm"], [10.0] * 3)
+    np.testing.assert_allclose(stats["object_in_wrist_mm"].mean(0), [-100.0, -50.0, 0.0])
+    assert stats["contact_frame_pct"].mean() == pytest.approx(300 / 7)
+
+
+def test_compare_gives_the_shift_between_two_samples_as_their_distance():
+    from model.grasp_statistics import compare
+    a = {"x": np.array([1.0, 2.0, 3.0]), "v": np.zeros((2, 6))}
+    b = {"x": np.array([3.0, 4.0, 5.0]), "v": np.array([[3.0, 4.0, 0.0, 0.0, 0.0, 0.0]] * 2)}
+    table = compare(a, b).set_index("statistic")
+    assert table.loc["x", "distance"] == pytest.approx(2.0) and table.loc["x", "b"] == pytest.approx(4.0)
+    assert table.loc["v", "distance"] == pytest.approx(2.5)   # |(3,4,0)| = 5 for the first point, 0 for the second
