@@ -42,6 +42,9 @@ OBJECTS_DIR = Path("data/objects")
 OUT_DIR = Path("data/real_mocap")
 METRICS = Path("metrics/real_mocap.json")
 EXTENT_TOL = 1e-4  # m: the library's mesh and the take's STL must have the same size
+# objects whose myosuite mesh is another object's: its "stamp" is the doorknob mesh (docs/design.md, Data), so
+# the two stamp takes hold an object the mesh does not show; they are left out, each with a line saying why
+WRONG_MESH = {"stamp": "myosuite's stamp mesh is the doorknob's, not the stamp the person held"}
 log = logging.getLogger("stages.real_mocap")
 
 
@@ -63,7 +66,7 @@ class _Convert:
 
 def _take_inputs(p: RealMocapParams) -> tuple[list[TakeInput], list[str]]:
     """Every readable take with its joints, body offset, library mesh and centre; the lines
-    of the takes skipped (``skip_bad``)."""
+    of the takes skipped (``skip_bad``) and of those left out (:data:`WRONG_MESH`)."""
     data_dir = myodm_data_dir() if p.source == "myosuite" else Path(str(p.root))
     model_xml = myohand_model_xml()
     if data_dir is None or model_xml is None:
@@ -73,7 +76,7 @@ def _take_inputs(p: RealMocapParams) -> tuple[list[TakeInput], list[str]]:
     model = load_myohand(model_xml.parent)
     offset = object_body_offset(model_xml)
     index = read_index(OBJECTS_DIR).set_index("name")
-    jobs, skipped, centres = [], [], {}
+    jobs, skipped, excluded, centres = [], [], [], {}
     files = list_take_files(data_dir)
     if p.takes is not None:
         known = {f.stem.removeprefix("MyoHand_"): f for f in files}
@@ -84,6 +87,10 @@ def _take_inputs(p: RealMocapParams) -> tuple[list[TakeInput], list[str]]:
     for path in files:
         try:
             take = read_take(path)
+            if take.object_name in WRONG_MESH:
+                excluded.append(f"{path.name}: left out: {WRONG_MESH[take.object_name]}")
+                log.info("%s", excluded[-1])
+                continue
             name = MYOSUITE_ALIASES.get(take.object_name, take.object_name)
             if name not in index.index:
                 raise DataFormatError(f"{path}: object {take.object_name!r} is not in the object library {OBJECTS_DIR}")
@@ -97,18 +104,19 @@ def _take_inputs(p: RealMocapParams) -> tuple[list[TakeInput], list[str]]:
         except DataFormatError as exc:
             if not p.skip_bad:
                 raise
-            skipped.append(str(exc))
+            skipped.append(str(exc).replace(f"{data_dir}/", ""))   # file names: the metrics are the same on every machine
             log.warning("skipping %s", exc)
             continue
         take = _renamed(take, name)
         jobs.append(TakeInput(take, myohand_joints(model, take.robot), offset, mesh_file, centres[name]))
     if not jobs:
         raise RealMocapError(f"{data_dir}: no readable takes")
-    return jobs, skipped
+    return jobs, skipped, excluded
 
 
 def _renamed(take, library_name: str):
-    """The take under the library's name of its object (myosuite's ``stamp`` is ``doorknob``)."""
+    """The take under the library's name of its object (an alias of myosuite's, as ``coffeemug``
+    is ``mug``)."""
     if take.object_name == library_name:
         return take
     return dataclasses.replace(take, name=f"{library_name}_{take.action}", object_name=library_name)
@@ -119,11 +127,11 @@ def _mean(rows: pd.DataFrame, key: str) -> float:
     return round(float((rows[key] * rows["frames"]).sum() / rows["frames"].sum()), 3)
 
 
-def summarize(rows: pd.DataFrame, skipped: list[str]) -> dict:
+def summarize(rows: pd.DataFrame, skipped: list[str], excluded: list[str]) -> dict:
     """metrics/real_mocap.json: counts, the frame-weighted residuals and penetration before
     and after the repair, the contacts kept, the shape's spread."""
     out = {"takes": int(len(rows)), "per_split": {k: int(v) for k, v in rows["split"].value_counts().sort_index().items()},
-           "frames": int(rows["frames"].sum()), "skipped": skipped,
+           "frames": int(rows["frames"].sum()), "skipped": skipped, "left_out": excluded,
            "residual_mm": {"fit": _mean(rows, "residual_fit_mm"), "repaired": _mean(rows, "residual_repaired_mm")},
            "pd_mm": {"fit": _mean(rows, "pd_fit_mm"), "repaired": _mean(rows, "pd_repaired_mm")},
            "deepest_mm_median": {"fit": round(float(rows["deepest_fit_mm"].median()), 3),
@@ -140,7 +148,7 @@ def run(params: dict, timings: dict) -> dict:
     torch.set_num_threads(p.threads)
     hand_path = hand_model_path(params)
     hand = load_hand_model(hand_path)
-    jobs, skipped = _take_inputs(p)
+    jobs, skipped, excluded = _take_inputs(p)
     with atomic_dir(OUT_DIR) as tmp:
         rows = map_jobs(_Convert(hand, tmp, p), jobs, p.workers, "real_mocap", "take", [1] * len(jobs),
                         torch_threads=p.threads, parallel=parallel_params(params))
@@ -149,7 +157,7 @@ def run(params: dict, timings: dict) -> dict:
             table.to_parquet(out, index=False)
     log.info("%d takes: residual %.2f -> %.2f mm, PD %.2f -> %.2f mm", len(table), _mean(table, "residual_fit_mm"),
              _mean(table, "residual_repaired_mm"), _mean(table, "pd_fit_mm"), _mean(table, "pd_repaired_mm"))
-    return summarize(table, skipped)
+    return summarize(table, skipped, excluded)
 
 
 def main() -> int:
