@@ -29,6 +29,7 @@ each step poses only the vertices that came within 1 cm of the object in some fr
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -125,6 +126,15 @@ class FitResult:
     energy: float
 
 
+def template_betas(hand: HandModel, template) -> np.ndarray:
+    """The shape (S,) whose blend shapes turn the hand's template into ``template`` (V*3 or
+    (V,3), m; GRAB's ``vtemp``), by least squares; exact for a template made by the model's own
+    shape space (a subject of the synthetic data, a fitted real take)."""
+    dirs = hand.shapedirs.double().cpu().numpy().reshape(-1, hand.shapedirs.shape[-1])
+    offset = np.asarray(template, np.float64).reshape(-1) - hand.v_template.double().cpu().numpy().reshape(-1)
+    return np.linalg.lstsq(dirs, offset, rcond=None)[0]
+
+
 def _ik_pose(template: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Twist-free rotations placing ``template`` (21,3) rest joints (relative to the wrist)
     on ``target`` (T,21,3): the root from the palm (Kabsch on the finger bases about the
@@ -159,18 +169,26 @@ def _solve_shape(model: JointModel, target: torch.Tensor, full_pose: torch.Tenso
 
 
 def initial_parameters(hand: HandModel, model: JointModel, target: torch.Tensor, rounds: int = 2,
-                       beta_weight: float = FitWeights.betas) -> tuple[torch.Tensor, ...]:
+                       beta_weight: float = FitWeights.betas, betas: torch.Tensor | None = None
+                       ) -> tuple[torch.Tensor, ...]:
     """Start values by alternating: IK rotations for the current shape's rest joints, then
     the shape and translations in closed form for those rotations (``rounds`` times, from
-    the zero shape). target (T,21,3) m -> betas (1,S), global_orient (T,3), hand_pose (T,45),
-    transl (T,3)."""
+    the zero shape). With ``betas`` (S,) given, the shape is that one: one round of IK for its
+    rest joints and the translations in closed form (the mean joint residual). target (T,21,3)
+    m -> betas (1,S), global_orient (T,3), hand_pose (T,45), transl (T,3)."""
     n_betas = model.joint_shapedirs.shape[-1]
-    betas = target.new_zeros(1, n_betas)
-    for _ in range(rounds):
-        rest = hand(target.new_zeros(1, 3), target.new_zeros(1, 45), betas).joints[0]
+    if betas is not None:
+        shape = betas.to(target).reshape(1, -1)
+        rest = hand(target.new_zeros(1, 3), target.new_zeros(1, 45), shape).joints[0]
         orient, pose = _ik_pose(rest - rest[0], target)
-        betas, transl = _solve_shape(model, target, torch.cat([orient, pose], -1), beta_weight * 1e-6)
-    return betas, orient, pose, transl
+        posed = posed_joints(model, shape, torch.cat([orient, pose], -1), target.new_zeros(target.shape[0], 3))
+        return shape, orient, pose, (target - posed).mean(1)
+    shape = target.new_zeros(1, n_betas)
+    for _ in range(rounds):
+        rest = hand(target.new_zeros(1, 3), target.new_zeros(1, 45), shape).joints[0]
+        orient, pose = _ik_pose(rest - rest[0], target)
+        shape, transl = _solve_shape(model, target, torch.cat([orient, pose], -1), beta_weight * 1e-6)
+    return shape, orient, pose, transl
 
 
 def _energy(model: JointModel, target_mm: torch.Tensor, betas, orient, pose, transl, w: FitWeights,
@@ -233,13 +251,15 @@ def penetration_grid(obj: ObjectTrack, local_vertices: torch.Tensor) -> Distance
 def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights = FitWeights(), *,
              optimizer: str = "lbfgs", iterations: int = 5, lr: float = 0.01,
              init_from_ik: bool = True, obj: ObjectTrack | None = None,
-             penetration_steps: int = 2) -> FitResult:
+             penetration_steps: int = 2, betas: torch.Tensor | None = None) -> FitResult:
     """Fit one sequence. hand: a full-pose, flat_hand_mean :class:`HandModel`;
     target_joints (T,21,3) metres (any frame). ``optimizer`` "lbfgs" (``iterations`` outer
     steps of up to 10 inner iterations, strong-Wolfe line search) or "adam" (``iterations``
     steps at ``lr``). ``init_from_ik=False`` starts from the flat hand at the wrist.
     ``obj`` (same world and frames as the targets) with ``weights.penetration`` > 0 adds
-    the penetration term for ``penetration_steps`` L-BFGS steps after the joint fit."""
+    the penetration term for ``penetration_steps`` L-BFGS steps after the joint fit. ``betas``
+    (S,): the subject's shape, given: held fixed (not fitted, not regularized), only the poses
+    and translations are fitted."""
     if target_joints.dim() != 3 or target_joints.shape[1:] != (NUM_JOINTS, 3):
         raise FitInputError(f"target joints must have shape (T, 21, 3), got {tuple(target_joints.shape)}")
     if not torch.isfinite(target_joints).all():
@@ -256,16 +276,23 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
         raise FitInputError(f"object poses must have shapes ({frames}, 3, 3) and ({frames}, 3), got "
                             f"{tuple(obj.rotations.shape)} and {tuple(obj.translations.shape)}")
     joint_model = JointModel.from_hand(hand)
+    given = betas
+    if given is not None and tuple(given.shape) != (hand.num_betas,):
+        raise FitInputError(f"the given shape must have {hand.num_betas} betas, got shape {tuple(given.shape)}")
     with torch.no_grad():
         if init_from_ik:
-            betas, orient, pose, transl = initial_parameters(hand, joint_model, target, beta_weight=weights.betas)
+            betas, orient, pose, transl = initial_parameters(hand, joint_model, target, beta_weight=weights.betas,
+                                                             betas=given)
         else:
-            rest_wrist = hand(target.new_zeros(1, 3), target.new_zeros(1, 45)).joints[0, 0]
-            betas, orient, pose = target.new_zeros(1, hand.num_betas), target.new_zeros(frames, 3), target.new_zeros(frames, 45)
+            shape = target.new_zeros(1, hand.num_betas) if given is None else given.to(target).reshape(1, -1)
+            rest_wrist = hand(target.new_zeros(1, 3), target.new_zeros(1, 45), shape).joints[0, 0]
+            betas, orient, pose = shape, target.new_zeros(frames, 3), target.new_zeros(frames, 45)
             transl = target[:, 0] - rest_wrist
     params = [betas.clone(), orient.clone(), pose.clone(), transl.clone()]
-    for p in params:
+    for p in params[1:] if given is not None else params:
         p.requires_grad_(True)
+    if given is not None:
+        weights = dataclasses.replace(weights, betas=0.0)   # a fixed shape is not regularized
     target_mm = target * 1000.0
     penetration = None
 
@@ -275,11 +302,13 @@ def fit_mano(hand: HandModel, target_joints: torch.Tensor, weights: FitWeights =
         energy.backward()
         return energy
 
+    free = params[1:] if given is not None else params
+
     def lbfgs() -> torch.optim.LBFGS:
-        return torch.optim.LBFGS(params, lr=1.0, max_iter=10, history_size=20, line_search_fn="strong_wolfe",
+        return torch.optim.LBFGS(free, lr=1.0, max_iter=10, history_size=20, line_search_fn="strong_wolfe",
                                  tolerance_grad=1e-9, tolerance_change=1e-12)
 
-    opt = lbfgs() if optimizer == "lbfgs" else torch.optim.Adam(params, lr=lr)
+    opt = lbfgs() if optimizer == "lbfgs" else torch.optim.Adam(free, lr=lr)
     for _ in range(iterations):
         opt.step(closure)
     if obj is not None and weights.penetration > 0 and penetration_steps > 0:

@@ -35,7 +35,7 @@ import torch
 import trimesh
 from tqdm import tqdm
 
-from model.fit_mano import ObjectTrack
+from model.fit_mano import ObjectTrack, template_betas
 from model.baseline import mean_pose_parameters
 from model.inference_params import FitParams
 from model.model_inputs import ModelSettingsError, check_cube_cache, file_sha256
@@ -231,6 +231,7 @@ class _FitJob:
     mean_pose: np.ndarray | None
     fit_params: FitParams
     variants: tuple[str, ...] = NETWORK_VARIANTS
+    given_shape: bool = False
 
     def __call__(self, rows: list[int]) -> list[tuple[int, list[pa.Table], list[dict]]]:
         preds = read_variant_table(self.predictions_path, "predictions").set_index(["variant", "sequence"])
@@ -243,12 +244,13 @@ class _FitJob:
             seg = read_segment(self.frames_dir, seq)
             n = len(seg.traj)
             track = ObjectTrack.from_mesh(mesh, seg.scene.object_rot, seg.scene.object_transl)
+            shape = template_betas(self.hand, seq["hand_template"]) if self.given_shape else None
             tables, stats = [], []
             for variant in self.variants:
                 if (variant, seg.name) not in preds.index:
                     raise CacheError(f"{self.predictions_path}: no {variant} prediction for {seg.name} (rerun predict)")
                 target = preds.loc[(variant, seg.name), "joints"].reshape(n, 21, 3)
-                fit = fit_hand(self.hand, target, self.fit_params, track)
+                fit = fit_hand(self.hand, target, self.fit_params, track, shape)
                 tables.append(variant_rows(variant, seg.name, {
                     "global_orient": fit.global_orient.numpy(), "hand_pose": fit.hand_pose.numpy(),
                     "transl": fit.transl.numpy(), "betas": np.broadcast_to(fit.betas.numpy(), (n, fit.betas.shape[0])),
@@ -258,7 +260,7 @@ class _FitJob:
                 out.append((i, tables, stats))
                 continue
             orient, pose, betas, transl = mean_pose_parameters(self.hand, self.mean_pose, seg.scene.wrist_pos,
-                                                               seg.global_orient)
+                                                               seg.global_orient, shape)
             with torch.no_grad():
                 joints = self.hand(*(torch.as_tensor(x, dtype=dtype) for x in (orient, pose, np.tile(betas, (n, 1)),
                                                                                 transl))).joints.numpy()
@@ -271,17 +273,19 @@ class _FitJob:
 def fit_split(hand: HandModel, frames_dir: str | Path, predictions_path: str | Path, split: str,
               mean_pose: np.ndarray | None, out_path: str | Path, fit_params: FitParams = FitParams(),
               workers: int = 1, parallel: ParallelParams = ParallelParams(),
-              variants: tuple[str, ...] = NETWORK_VARIANTS) -> pd.DataFrame:
+              variants: tuple[str, ...] = NETWORK_VARIANTS, given_shape: bool = False) -> pd.DataFrame:
     """MANO fits (right ``hand``) of each of ``variants``' joints (GEARS's network variants,
     or a Table 1 method's), kept out of the segment's object by the penetration term
     (``fit_params.penetration``), plus, unless ``mean_pose`` is None, the trivial baseline
     (placed, not fitted), for every segment of ``split`` written to ``out_path``; returns rows
     of the fitted variants (variant, sequence, frames, fit_error_mm). ``workers`` > 1 fits the
-    objects' segment groups in that many processes, or on Ray (``parallel``; same file as with one)."""
+    objects' segment groups in that many processes, or on Ray (``parallel``; same file as with one).
+    ``given_shape``: every method is given the segment's true shape (its template's betas,
+    :func:`model.fit_mano.template_betas`), held fixed in the fit and used by the baseline."""
     frames_dir = Path(frames_dir)
     seqs = split_sequences(frames_dir, split)
     job = _FitJob(hand, frames_dir, Path(predictions_path), seqs, None if mean_pose is None else np.asarray(mean_pose),
-                  fit_params, tuple(variants))
+                  fit_params, tuple(variants), given_shape)
     done = map_segment_groups(job, seqs, workers, f"fit_mano {split}", fit_params.threads, parallel)
     write_row_groups(Path(out_path), [t for _, tables, _ in done for t in tables], "fits")
     return pd.DataFrame([s for _, _, stats in done for s in stats])

@@ -42,7 +42,7 @@ from model.init_net import JointInitNet
 from model.model_inputs import SensorSettings
 from model.network_runners import NetworkJoints, run_disp_net, run_init_net
 from model.sensor_inputs import Scene, canonical_scene, cube_input, sphere_input
-from model.trajectory import Trajectory
+from model.trajectory import Trajectory, TrajectoryInputError
 from pipeline.data.frames import sequence_seed
 from pipeline.data.sensor_cache import sample_object
 from pipeline.geometry.mirror import MIRROR, mirrored_mesh
@@ -56,15 +56,18 @@ from pipeline.hand.layer import HandModel
 
 
 def fit_hand(hand: HandModel, joints_world: np.ndarray, fit: FitParams = FitParams(),
-             obj: ObjectTrack | None = None) -> FitResult:
+             obj: ObjectTrack | None = None, betas: np.ndarray | None = None) -> FitResult:
     """MANO fit (one shape, per-frame pose) of ``hand`` to joints (T,21,3), metres; ``obj``:
-    the object in the same world, for the penetration term (``fit.penetration``). Runs on
-    ``fit.device``; the result's tensors are on the CPU."""
+    the object in the same world, for the penetration term (``fit.penetration``); ``betas``
+    (S,): the subject's shape, held fixed (None: fitted). Runs on ``fit.device``; the result's
+    tensors are on the CPU."""
     device = resolve_device(fit.device, "fit_mano")
     if device.type != "cpu":
         hand = copy.deepcopy(hand).to(device)
-    result = fit_mano(hand, torch.as_tensor(joints_world, dtype=hand.v_template.dtype), fit.weights,
-                      iterations=fit.iterations, obj=obj, penetration_steps=fit.penetration_steps)
+    dtype = hand.v_template.dtype
+    shape = None if betas is None else torch.as_tensor(np.asarray(betas), dtype=dtype, device=hand.v_template.device)
+    result = fit_mano(hand, torch.as_tensor(joints_world, dtype=dtype), fit.weights,
+                      iterations=fit.iterations, obj=obj, penetration_steps=fit.penetration_steps, betas=shape)
     if device.type == "cpu":
         return result
     return dataclasses.replace(result, **{f.name: getattr(result, f.name).cpu() for f in dataclasses.fields(result)
@@ -136,7 +139,9 @@ class GearsPredictor:
 
     def predict(self, traj: Trajectory, mesh: trimesh.Trimesh, name: str = "object") -> Prediction:
         """The whole method on one trajectory and its object's mesh (own frame, metres; for a
-        left hand as it is in the left hand's world). ``name`` seeds the object sample."""
+        left hand as it is in the left hand's world). ``name`` seeds the object sample. The
+        trajectory's ``betas``, when given, are the fit's shape (held fixed; a left hand's are
+        those of the mirrored right model, as MANO's left hand shares the right one's shape)."""
         s = self.sensors
         scene = canonical_scene(traj, s.fps)
         mirrored = traj.side == "left"
@@ -150,7 +155,9 @@ class GearsPredictor:
         joints = self.network_joints(obj, scene, feature, name)
         target = wrist_to_world(joints.full, scene.wrist_pos, scene.wrist_rot)
         track = ObjectTrack.from_mesh(mirrored_mesh(mesh) if mirrored else mesh, scene.object_rot, scene.object_transl)
-        fit = fit_hand(self.hand, target, self.params.fit, track)
+        if traj.betas is not None and len(traj.betas) != self.hand.num_betas:
+            raise TrajectoryInputError(f"betas has {len(traj.betas)} values, the hand model has {self.hand.num_betas}")
+        fit = fit_hand(self.hand, target, self.params.fit, track, traj.betas)
         return self._at_input_rate(fit, target, wrist_to_world(joints.init, scene.wrist_pos, scene.wrist_rot), traj)
 
     def _at_input_rate(self, fit: FitResult, target: np.ndarray, init: np.ndarray, traj: Trajectory) -> Prediction:

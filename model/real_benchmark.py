@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 import torch
 
+from model.fit_mano import template_betas
 from model.predictions import (read_segment, read_variant_table, split_sequences, variant_rows)
 from model.scoring import METRIC_KEYS, paired_bootstrap, segment_sums
 from pipeline.data.feature_cache import CacheError, column_array, read_row_group, read_sequences, write_row_groups
@@ -65,14 +66,6 @@ def placed_predictions(frames_dir: str | Path, split: str, variant: str, local_j
                                                                                 seg.scene.wrist_rot)}))
     write_row_groups(Path(out_path), tables, "predictions", {"hand_sha256": hand_sha256})
     return Path(out_path)
-
-
-def template_betas(hand: HandModel, template: np.ndarray) -> np.ndarray:
-    """The shape (S,) whose blend shapes turn the hand's template into ``template`` (V*3 or
-    (V,3), m), by least squares; exact for a template made by the model's own shape space."""
-    dirs = hand.shapedirs.double().numpy().reshape(-1, hand.shapedirs.shape[-1])
-    offset = np.asarray(template, np.float64).reshape(-1) - hand.v_template.double().numpy().reshape(-1)
-    return np.linalg.lstsq(dirs, offset, rcond=None)[0]
 
 
 def truth_fits(hand: HandModel, frames_dir: str | Path, split: str, out_path: str | Path) -> Path:

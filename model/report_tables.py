@@ -157,6 +157,12 @@ def real_section(real_scores: dict, final_split: str = "test") -> list[str]:
         parts += [f"### Real motion ({split}: {s['sequences']} segments, {s['frames']} frames; C-IoU over "
                   f"{s['ciou_frames']['count']} contact frames)", "", real_table(s), "", real_ratios(s), "",
                   f"Mean joint error per joint group ({split}, mm):", "", real_joints(s), ""]
+        if "with_shape" in s:
+            w = s["with_shape"]
+            parts += [f"#### Real motion ({split}), every method given the take's shape", "",
+                      "The same predictions, each fitted with the take's true shape held fixed (the mean pose built "
+                      "with it too); the networks themselves do not read the shape.", "", real_table(w), "",
+                      real_ratios(w), ""]
     return parts
 
 

@@ -21,7 +21,8 @@ class TrajectoryInputError(DataFormatError):
 class Trajectory:
     """One input: wrist_pos (T,3) the wrist joint, wrist_orient (T,3) MANO global
     orientation (axis-angle), object_transl (T,3), object_rot (T,3,3), fps > 0, side
-    "right" | "left" (the hand's own side; left-hand inputs are in the left hand's world)."""
+    "right" | "left" (the hand's own side; left-hand inputs are in the left hand's world);
+    betas (S,) the subject's MANO shape, optional (None: the fit finds one)."""
 
     wrist_pos: np.ndarray
     wrist_orient: np.ndarray
@@ -29,6 +30,7 @@ class Trajectory:
     object_rot: np.ndarray
     fps: float
     side: str = "right"
+    betas: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = len(self.wrist_pos)
@@ -45,6 +47,12 @@ class Trajectory:
             raise TrajectoryInputError(f"fps must be positive, got {self.fps}")
         if self.side not in ("right", "left"):
             raise TrajectoryInputError(f"side must be 'right' or 'left', got {self.side!r}")
+        if self.betas is not None:
+            betas = np.asarray(self.betas)
+            if betas.ndim != 1 or not 1 <= len(betas) <= 300:
+                raise TrajectoryInputError(f"betas has shape {betas.shape}, expected (S,) MANO shape coefficients")
+            if not np.isfinite(betas).all():
+                raise TrajectoryInputError("betas contains NaN or infinite values")
 
     @property
     def num_frames(self) -> int:
@@ -54,15 +62,16 @@ class Trajectory:
 def read_trajectory_file(path: str | Path, side: str = "right") -> Trajectory:
     """The ``gears predict`` input npz: ``wrist_transl`` (T,3) wrist joint, ``wrist_orient``
     (T,3) axis-angle, ``object_transl`` (T,3), ``object_orient`` (T,3) axis-angle, ``fps``
-    (scalar). Errors name the file."""
+    (scalar), optionally ``betas`` (S,) the subject's MANO shape. Errors name the file."""
     path = Path(path)
     data = load_npz(path)
     wrist = checked_array(data, "wrist_transl", path, (None, 3))
     t = len(wrist)
     arrays = {k: checked_array(data, k, path, (t, 3)) for k in ("wrist_orient", "object_transl", "object_orient")}
     fps = checked_array(data, "fps", path, ())
+    betas = checked_array(data, "betas", path, (None,)) if "betas" in data else None
     try:
         return Trajectory(wrist, arrays["wrist_orient"], arrays["object_transl"],
-                          axis_angle_to_matrix(arrays["object_orient"]), float(fps), side)
+                          axis_angle_to_matrix(arrays["object_orient"]), float(fps), side, betas)
     except TrajectoryInputError as exc:
         raise TrajectoryInputError(f"{path}: {exc}") from None

@@ -10,7 +10,8 @@ truth itself (``truth``) fitted and scored as the evaluate stage does
 (:mod:`model.real_benchmark`). Per split (``real_benchmark.splits``; val for choices, test
 reported): the :func:`model.scoring.summary` of every variant, GEARS's MPJPE over each
 reference's as a ratio with its paired bootstrap interval, and the error per joint and per
-phase (contact / free frames). ``grasps``: the real takes' grasps against the synthetic
+phase (contact / free frames); ``with_shape``: the same with every method given the take's
+true shape (held fixed in the MANO fit, the mean pose built with it). ``grasps``: the real takes' grasps against the synthetic
 training data's, a distance per statistic (:mod:`model.grasp_statistics`), drawn in
 plots/real_benchmark/grasps.png. Work data goes to data/real_benchmark/, replaced whole.
 """
@@ -79,6 +80,29 @@ class RealBenchmarkParams:
                              f"{', '.join(METHODS)}; got {bad or list(self.splits)}")
 
 
+def _fit_and_score(hand, hand_data, frames_dir: Path, predictions: dict[str, Path], truth: Path, mean_pose,
+                   out_dir: Path, split: str, fit, cfg: RealBenchmarkParams, parallel, given_shape: bool) -> dict:
+    """Every method's fit (``given_shape``: each held at the segment's true shape, the mean
+    pose with it too) into ``out_dir``, scored beside the ``truth`` fits: the split's summary,
+    GEARS over each reference, the error per joint and phase."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fits = []
+    for variant, path in predictions.items():
+        fits.append(out_dir / f"{variant}.parquet")
+        gears = variant == GEARS
+        fit_split(hand, frames_dir, path, split, mean_pose if gears else None, fits[-1], fit, workers=fit.workers,
+                  parallel=parallel, variants=("full", "init_only") if gears else (variant,), given_shape=given_shape)
+    fits.append(truth)
+    variants = ("full", "init_only", "baseline", "real_mean", "truth", *cfg.methods)
+    scores = score_split(hand_data, frames_dir, fits, split, cfg.iv_pitch, variants, workers=cfg.workers,
+                         threads=cfg.threads, parallel=parallel)
+    with atomic_path(out_dir / "scores.parquet") as tmp:
+        scores[["variant", "sequence", "object", "frames", *METRIC_KEYS]].to_parquet(tmp, index=False)
+    return {**summary(scores), "full_over": {ref: ratio_bootstrap(scores, "full", ref)
+                                             for ref in ("baseline", "init_only", "real_mean")},
+            "where": joint_phase_errors(frames_dir, fits, scores, split)}
+
+
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(RealBenchmarkParams, section(params, "real_benchmark"), "real_benchmark")
     torch.set_num_threads(cfg.threads)
@@ -104,24 +128,12 @@ def run(params: dict, timings: dict) -> dict:
             files["real_mean"] = placed_predictions(work / "frames", split, "real_mean", real_mean,
                                                     part / "predictions" / "real_mean.parquet",
                                                     predictor.sensors.hand_sha256)
-            (part / "fits").mkdir(parents=True, exist_ok=True)
-            fits = []
-            for variant, path in files.items():
-                fits.append(part / "fits" / f"{variant}.parquet")
-                gears = variant == GEARS
-                fit_split(hand, work / "frames", path, split, mean_pose if gears else None, fits[-1], fit,
-                          workers=fit.workers, parallel=parallel,
-                          variants=("full", "init_only") if gears else (variant,))
-            fits.append(truth_fits(hand, work / "frames", split, part / "fits" / "truth.parquet"))
-            variants = ("full", "init_only", "baseline", "real_mean", "truth", *cfg.methods)
-            scores = score_split(hand_data, work / "frames", fits, split, cfg.iv_pitch, variants, workers=cfg.workers,
-                                 threads=cfg.threads, parallel=parallel)
-            with atomic_path(part / "scores.parquet") as tmp:
-                scores[["variant", "sequence", "object", "frames", *METRIC_KEYS]].to_parquet(tmp, index=False)
-            out[split] = {**summary(scores),
-                          "full_over": {ref: ratio_bootstrap(scores, "full", ref)
-                                        for ref in ("baseline", "init_only", "real_mean")},
-                          "where": joint_phase_errors(work / "frames", [f for f in fits], scores, split)}
+            truth = truth_fits(hand, work / "frames", split, part / "truth.parquet")
+            out[split] = _fit_and_score(hand, hand_data, work / "frames", files, truth, mean_pose, part / "fits", split,
+                                        fit, cfg, parallel, given_shape=False)
+            out[split]["with_shape"] = _fit_and_score(hand, hand_data, work / "frames", files, truth, mean_pose,
+                                                      part / "fits_with_shape", split, fit, cfg, parallel,
+                                                      given_shape=True)
             timings[split] = round(time.perf_counter() - t0, 1)
         t0 = time.perf_counter()
         synthetic = sample_segments(FRAMES_DIR, "train", "mocap", cfg.grasp_segments)

@@ -154,6 +154,8 @@ def test_predict_writes_hands_and_meshes(inputs, capsys):
     ("length", "'object_transl' has shape (60, 3), expected (61, 3)"),
     ("mesh", "unknown mesh format '.xyz'"),
     ("model", "init.pt: model file not found"),
+    ("betas_nan", "'betas' contains NaN"),
+    ("betas_count", "betas has 3 values, the hand model has 10"),
 ])
 def test_predict_bad_inputs_give_one_line_errors(inputs, capsys, case, message):
     p = inputs
@@ -164,6 +166,8 @@ def test_predict_bad_inputs_give_one_line_errors(inputs, capsys, case, message):
         arrays["wrist_orient"][3, 1] = np.nan
     if case == "length":
         arrays["object_transl"] = arrays["object_transl"][:-1]
+    if case.startswith("betas"):
+        arrays["betas"] = np.array([0.1, np.nan, 0.0] if case == "betas_nan" else [0.1, 0.2, 0.0])
     np.savez(p["dir"] / "traj.npz", **arrays)
     if case == "mesh":
         (p["dir"] / "box.xyz").write_text("0 0 0\n")
@@ -174,6 +178,17 @@ def test_predict_bad_inputs_give_one_line_errors(inputs, capsys, case, message):
     err = capsys.readouterr().err.strip()
     assert err.startswith("gears: error: ") and message in err and "\n" not in err, err
     assert not (p["dir"] / "out").exists()
+
+
+def test_predict_holds_a_given_shape(inputs):
+    """The trajectory's optional betas are the fitted hand's shape, exactly."""
+    p = inputs
+    betas = np.array([-0.85, -1.4, 0.2, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+    np.savez(p["dir"] / "traj.npz", **p["arrays"], betas=betas)
+    out = p["dir"] / "shaped"
+    assert main(_args(p, out)) == 0
+    with np.load(out / "hands.npz") as data:
+        np.testing.assert_allclose(data["betas"], betas, atol=1e-12)
 
 
 def test_predict_a_folder_of_trajectories_gives_each_the_single_prediction(inputs, tmp_path, capsys):

@@ -19,7 +19,8 @@ import torch
 import yaml
 
 from model.model_io import save_model
-from model.real_benchmark import placed_predictions, ratio_bootstrap, template_betas
+from model.fit_mano import template_betas
+from model.real_benchmark import ratio_bootstrap
 from model.scoring import METRIC_KEYS
 from pipeline.data.frames import FrameParams
 from pipeline.data.frames_build import build_frames
@@ -97,6 +98,10 @@ def test_the_benchmark_scores_every_reference_and_the_truth_exactly(project):
         phases = res["where"]["full"]["phase_mm"]
         assert phases["contact_frames"] + phases["free_frames"] == res["frames"]
     assert out["segments"]["train"]["segments"] == 1    # cubesmall_lift: the real train takes' mean joints
+    for split in ("val", "test"):                       # with the take's shape given, the truth is still exact and
+        shaped, plain = out[split]["with_shape"], out[split]   # the mean pose is another hand (the MyoHand's size)
+        assert shaped["truth"]["mpjpe_mm"] < 0.01
+        assert shaped["baseline"]["mpjpe_mm"] != plain["baseline"]["mpjpe_mm"]
     rows = {r["statistic"]: r for r in out["grasps"]["rows"]}
     assert {"touch_thumb_pct", "aperture_ratio", "object_in_wrist_mm", "tip_distance_contact_mm"} <= set(rows)
     assert all(r["distance"] is None or r["distance"] >= 0 for r in rows.values())
@@ -148,6 +153,7 @@ def test_the_report_shows_every_row_its_interval_and_the_ratios(project):
     out = json.loads((project / "metrics" / "real_benchmark.json").read_text())
     text = "\n".join(real_section(out))
     assert text.index("### Real motion (test") < text.index("### Real motion (val")
+    assert "#### Real motion (test), every method given the take's shape" in text
     for label in ("GEARS initializer only", "mean training pose at the wrist", "real train takes' mean joints",
                   "the repaired truth itself"):
         assert label in text

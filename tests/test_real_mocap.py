@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from model.contact_repair import RepairParams, finger_pads, repair_contact
 from model.fit_mano import FitWeights, ObjectTrack, fit_mano
-from model.real_benchmark import template_betas
+from model.fit_mano import template_betas
 from model.real_takes import RealMocapParams, TakeInput, convert_take, mesh_centre, resample_take
 from pipeline.data.frames import FrameParams, canonical_segments
 from pipeline.data.grab import read_grab_sequence
@@ -266,3 +266,16 @@ def test_the_repair_reduced_the_penetration_and_reports_both(converted):
     assert row["pd_repaired_mm"] < 0.9 * row["pd_fit_mm"]   # the mean depth; a single deepest vertex may stay
     assert row["residual_fit_mm"] < row["residual_repaired_mm"] < 15.0
     assert 0 <= row["contacts_kept"] <= row["finger_contacts"]
+
+
+def test_a_given_shape_is_held_and_the_pose_recovered(hand):
+    betas = torch.tensor([-0.85, -1.4, 0.2, 0, 0, 0, 0, 0, 0, 0], dtype=torch.float64)
+    pose = torch.zeros(3, 45, dtype=torch.float64)
+    pose[:, 2::3] = torch.tensor([0.1, 0.3, 0.5], dtype=torch.float64)[:, None]
+    orient = torch.tensor([[0.2, -0.1, 0.3]] * 3, dtype=torch.float64)
+    transl = torch.tensor([[0.01, 0.02, 0.03]] * 3, dtype=torch.float64)
+    target = hand(orient, pose, betas.expand(3, -1), transl).joints
+    fit = fit_mano(hand, target, FitWeights(), iterations=5, betas=betas)
+    assert torch.equal(fit.betas, betas) and fit.joint_error_mm < 0.05
+    free = fit_mano(hand, target, FitWeights(betas=1e6), iterations=5)   # a stiff shape prior: not that hand
+    assert free.joint_error_mm > 10 * fit.joint_error_mm
