@@ -93,13 +93,14 @@ def _fit_and_score(hand, hand_data, frames_dir: Path, predictions: dict[str, Pat
         fit_split(hand, frames_dir, path, split, mean_pose if gears else None, fits[-1], fit, workers=fit.workers,
                   parallel=parallel, variants=("full", "init_only") if gears else (variant,), given_shape=given_shape)
     fits.append(truth)
-    variants = ("full", "init_only", "baseline", "real_mean", "truth", *cfg.methods)
+    variants = ("full", "init_only", "baseline", *(["real_mean"] if "real_mean" in predictions else []), "truth",
+                *cfg.methods)
     scores = score_split(hand_data, frames_dir, fits, split, cfg.iv_pitch, variants, workers=cfg.workers,
                          threads=cfg.threads, parallel=parallel)
     with atomic_path(out_dir / "scores.parquet") as tmp:
         scores[["variant", "sequence", "object", "frames", *METRIC_KEYS]].to_parquet(tmp, index=False)
     return {**summary(scores), "full_over": {ref: ratio_bootstrap(scores, "full", ref)
-                                             for ref in ("baseline", "init_only", "real_mean")},
+                                             for ref in ("baseline", "init_only", "real_mean") if ref in variants},
             "where": joint_phase_errors(frames_dir, fits, scores, split)}
 
 
@@ -118,16 +119,18 @@ def run(params: dict, timings: dict) -> dict:
         t0 = time.perf_counter()
         table, _ = build_caches(REAL_DIR, hand_path, work, frame_params(params), cube_params(params), cfg.workers,
                                 parallel)
-        real_mean = mean_local_joints(work / "frames", "train")
+        has_train = bool((table["split"] == "train").any())
+        real_mean = mean_local_joints(work / "frames", "train") if has_train else None   # no real train takes: no row
         timings["caches"] = round(time.perf_counter() - t0, 1)
         for split in cfg.splits:
             t0 = time.perf_counter()
             part = work / split
             files = predict_methods(predictor, baselines, hand_path, work / "frames", work / "cube", split, part,
                                     str(INIT_MODEL), cfg.workers, parallel)
-            files["real_mean"] = placed_predictions(work / "frames", split, "real_mean", real_mean,
-                                                    part / "predictions" / "real_mean.parquet",
-                                                    predictor.sensors.hand_sha256)
+            if real_mean is not None:
+                files["real_mean"] = placed_predictions(work / "frames", split, "real_mean", real_mean,
+                                                        part / "predictions" / "real_mean.parquet",
+                                                        predictor.sensors.hand_sha256)
             truth = truth_fits(hand, work / "frames", split, part / "truth.parquet")
             out[split] = _fit_and_score(hand, hand_data, work / "frames", files, truth, mean_pose, part / "fits", split,
                                         fit, cfg, parallel, given_shape=False)

@@ -32,7 +32,7 @@ from tests.oracle_models import oracle_init_net, oracle_inputs, zero_disp_net
 
 ROOT = Path(__file__).resolve().parents[1]
 CENTER = (-0.08, -0.01, 0.02)
-TAKES = ["apple_lift", "cubesmall_lift", "mug_lift"]
+TAKES = ["apple_lift", "cylindersmall_lift", "toothpaste_lift"]   # the shortest of a val, a train and a test object
 
 
 def _params(open_hand_path, **real):
@@ -57,7 +57,7 @@ def project(tmp_path_factory, open_hand, open_hand_path, tiny_mocap):
     the mean training pose (tiny_mocap's), and stand-in networks (a fixed, slightly small flat
     hand; no displacement)."""
     root = tmp_path_factory.mktemp("real_project")
-    write_library(grab_objects(["apple", "cubesmall", "mug"]), root / "data" / "objects", 2048, 0)
+    write_library(grab_objects(["apple", "cylindersmall", "toothpaste"]), root / "data" / "objects", 2048, 0)
     build_frames({str(tiny_mocap): "mocap"}, open_hand_path, root / "data" / "frames", FrameParams(), 1)
     hand = HandModel(open_hand)
     local = zero_disp_net(hand).template_joints.numpy() * 0.95
@@ -97,7 +97,7 @@ def test_the_benchmark_scores_every_reference_and_the_truth_exactly(project):
         assert len(res["where"]["full"]["per_joint_mm"]) == 21
         phases = res["where"]["full"]["phase_mm"]
         assert phases["contact_frames"] + phases["free_frames"] == res["frames"]
-    assert out["segments"]["train"]["segments"] == 1    # cubesmall_lift: the real train takes' mean joints
+    assert out["segments"]["train"]["segments"] == 1    # cylindersmall_lift: the real train takes' mean joints
     for split in ("val", "test"):                       # with the take's shape given, the truth is still exact and
         shaped, plain = out[split]["with_shape"], out[split]   # the mean pose is another hand (the MyoHand's size)
         assert shaped["truth"]["mpjpe_mm"] < 0.01
@@ -111,20 +111,20 @@ def test_the_benchmark_scores_every_reference_and_the_truth_exactly(project):
 def test_a_bad_take_stops_the_conversion_in_one_line_or_is_skipped(project, tmp_path, open_hand_path):
     takes = tmp_path / "takes"
     takes.mkdir()
-    shutil.copy(myodm_data_dir() / "MyoHand_apple_lift.npz", takes)
+    shutil.copy(myodm_data_dir() / "MyoHand_cylindersmall_lift.npz", takes)
     (takes / "MyoHand_mug_lift.npz").write_bytes(b"not a zip")
     work = tmp_path / "proj"
     (work / "data").mkdir(parents=True)
     (work / "data" / "objects").symlink_to(project / "data" / "objects")
     (work / "params.yaml").write_text(yaml.safe_dump(_params(open_hand_path, source="folder", root=str(takes),
-                                                             takes=["apple_lift", "mug_lift"])))
+                                                             takes=["cylindersmall_lift", "mug_lift"])))
     done = _run(work, "stages.real_mocap")
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert lines[-1].startswith("stages.real_mocap: error:") and "MyoHand_mug_lift.npz: unreadable take" in lines[-1]
     assert "Traceback" not in done.stderr and not (work / "data" / "real_mocap").exists()
     (work / "params.yaml").write_text(yaml.safe_dump(_params(open_hand_path, source="folder", root=str(takes),
-                                                             takes=["apple_lift", "mug_lift"], skip_bad=True)))
+                                                             takes=["cylindersmall_lift", "mug_lift"], skip_bad=True)))
     done = _run(work, "stages.real_mocap")
     assert done.returncode == 0, done.stderr[-2000:]
     metrics = json.loads((work / "metrics" / "real_mocap.json").read_text())

@@ -6,10 +6,6 @@ through the GRAB reader and the frames code as the fitted hand it was written fr
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import mujoco
@@ -34,7 +30,6 @@ from pipeline.data.objects import ObjectMesh, myosuite_object_dir, prepare_objec
 from pipeline.data.records import DataFormatError
 from pipeline.evaluation.metrics import ObjectGeometry, penetration_depth_mm
 from pipeline.geometry.object_field import ObjectField
-from pipeline.geometry.object_frame import to_object_frame
 from pipeline.hand.kinematic_tree import FINGER_CHAINS, PARENTS_21
 from pipeline.hand.layer import HandModel
 
