@@ -3,7 +3,8 @@ side, two at a time.
 
 The pipeline is cut into jobs (:data:`JOBS`): the data stages; GEARS's trainings; the baselines'
 features and trainings; the baselines' predictions and fits; GEARS's prediction and fit; the
-size benchmark; the pictures; the scores; the report. Each job runs as one ``dvc --wait-for-lock
+size benchmark; the real takes' conversion; the real benchmark; the pictures; the scores; the
+report. Each job runs as one ``dvc --wait-for-lock
 repro --single-item`` process over its stages, in an order that puts every stage after every
 stage it reads, as soon as every job it reads from is done, at most :data:`LANES` at once, in
 the order of :data:`JOBS` when more are ready. So each stage is skipped, taken from the run
@@ -41,6 +42,8 @@ JOBS = (("data", ("cube",)),
         ("baseline fits", ("fit_baseline",)),
         ("gears fit", ("fit_mano",)),
         ("size", ("size_benchmark",)),
+        ("real", ("real_mocap",)),
+        ("real benchmark", ("real_benchmark",)),
         ("evaluate", ("evaluate",)),
         ("render", ("render",)),
         ("tables", ("tables",)))

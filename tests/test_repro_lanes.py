@@ -49,7 +49,10 @@ def test_this_pipeline_runs_each_part_once_what_it_reads_is_done():
     assert plan["size"] == (["size_benchmark"], {"data", "gears", "baselines"})
     assert plan["render"] == (["render"], {"data", "gears fit"})
     assert plan["evaluate"] == (["evaluate"], {"data", "gears fit", "baseline fits"})
-    assert plan["tables"] == (["tables"], {"evaluate", "size"}) and "rest" not in plan
+    # the real takes' conversion needs the objects and the hand only; their benchmark every trained model
+    assert plan["real"] == (["real_mocap"], {"data"})
+    assert plan["real benchmark"] == (["real_benchmark"], {"data", "gears", "baselines", "real"})
+    assert plan["tables"] == (["tables"], {"evaluate", "size", "real benchmark"}) and "rest" not in plan
     order = [s for stages, _ in plan.values() for s in stages]
     assert sorted(order) == sorted(deps)
     for i, s in enumerate(order):
