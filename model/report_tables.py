@@ -193,7 +193,7 @@ def report(scores: dict, settings: dict[str, dict], final_split: str = "test", r
                   "dataset's generator (`size_benchmark` stage). The paper's Table 2 is InterCap's larger objects, "
                   "whose numbers stand beside ours; few segments per group, so read the intervals.", "",
                   table2(size_scores), ""]
-    if real_scores:
+    if real_scores and any(split in real_scores for split in ("val", "test")):
         parts += real_section(real_scores, final_split)
     parts += ["## Table 3: ablations (`make tables`)", ""]
     if not records:

@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import pandas as pd
 import torch
 
 from model.baselines import grip, manipnet, toch  # noqa: F401  (the methods this stage can run)
@@ -115,6 +116,11 @@ def run(params: dict, timings: dict) -> dict:
     hand, hand_data = load_hand_model(hand_path), read_hand_model(hand_path)
     mean_pose = mean_train_pose(FRAMES_DIR)
     out: dict = {}
+    takes = pd.read_parquet(REAL_DIR / "manifest.parquet")
+    if takes.empty:   # no real take of the library's objects (another objects.source): nothing to score
+        with atomic_dir(WORK_DIR), atomic_dir(GRASP_PLOT.parent):
+            pass
+        return {"takes": 0}
     with atomic_dir(WORK_DIR) as work:
         t0 = time.perf_counter()
         table, _ = build_caches(REAL_DIR, hand_path, work, frame_params(params), cube_params(params), cfg.workers,

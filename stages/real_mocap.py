@@ -46,6 +46,7 @@ EXTENT_TOL = 1e-4  # m: the library's mesh and the take's STL must have the same
 # the two stamp takes hold an object the mesh does not show; they are left out, each with a line saying why
 WRONG_MESH = {"stamp": "myosuite's stamp mesh is the doorknob's, not the stamp the person held"}
 log = logging.getLogger("stages.real_mocap")
+MANIFEST_COLUMNS = ["take", "object", "action", "split", "file", "frames_in", "fps_in", "frames"]   # of an empty manifest
 
 
 class RealMocapError(UserError, ValueError):
@@ -76,7 +77,7 @@ def _take_inputs(p: RealMocapParams) -> tuple[list[TakeInput], list[str]]:
     model = load_myohand(model_xml.parent)
     offset = object_body_offset(model_xml)
     index = read_index(OBJECTS_DIR).set_index("name")
-    jobs, skipped, excluded, centres = [], [], [], {}
+    jobs, skipped, excluded, centres, absent = [], [], [], {}, {}
     files = list_take_files(data_dir)
     if p.takes is not None:
         known = {f.stem.removeprefix("MyoHand_"): f for f in files}
@@ -92,8 +93,9 @@ def _take_inputs(p: RealMocapParams) -> tuple[list[TakeInput], list[str]]:
                 log.info("%s", excluded[-1])
                 continue
             name = MYOSUITE_ALIASES.get(take.object_name, take.object_name)
-            if name not in index.index:
-                raise DataFormatError(f"{path}: object {take.object_name!r} is not in the object library {OBJECTS_DIR}")
+            if name not in index.index:   # another object library (objects.source): the take has no mesh there
+                absent.setdefault(name, []).append(path.name)
+                continue
             mesh_file = OBJECTS_DIR / str(index.loc[name, "mesh"])
             if name not in centres:
                 stl = stl_dir / take.object_name / f"{take.object_name}.stl"
@@ -109,7 +111,11 @@ def _take_inputs(p: RealMocapParams) -> tuple[list[TakeInput], list[str]]:
             continue
         take = _renamed(take, name)
         jobs.append(TakeInput(take, myohand_joints(model, take.robot), offset, mesh_file, centres[name]))
-    if not jobs:
+    if absent:
+        excluded.append(f"{sum(map(len, absent.values()))} take(s) left out: their objects are not in the object "
+                        f"library {OBJECTS_DIR}: {', '.join(sorted(absent))}")
+        log.info("%s", excluded[-1])
+    if not jobs and not absent:
         raise RealMocapError(f"{data_dir}: no readable takes")
     return jobs, skipped, excluded
 
@@ -122,14 +128,18 @@ def _renamed(take, library_name: str):
     return dataclasses.replace(take, name=f"{library_name}_{take.action}", object_name=library_name)
 
 
-def _mean(rows: pd.DataFrame, key: str) -> float:
-    """Frame-weighted mean of a per-take column."""
+def _mean(rows: pd.DataFrame, key: str) -> float | None:
+    """Frame-weighted mean of a per-take column (None without takes)."""
+    if rows.empty:
+        return None
     return round(float((rows[key] * rows["frames"]).sum() / rows["frames"].sum()), 3)
 
 
 def summarize(rows: pd.DataFrame, skipped: list[str], excluded: list[str]) -> dict:
     """metrics/real_mocap.json: counts, the frame-weighted residuals and penetration before
     and after the repair, the contacts kept, the shape's spread."""
+    if rows.empty:
+        return {"takes": 0, "skipped": skipped, "left_out": excluded}
     out = {"takes": int(len(rows)), "per_split": {k: int(v) for k, v in rows["split"].value_counts().sort_index().items()},
            "frames": int(rows["frames"].sum()), "skipped": skipped, "left_out": excluded,
            "residual_mm": {"fit": _mean(rows, "residual_fit_mm"), "repaired": _mean(rows, "residual_repaired_mm")},
@@ -152,11 +162,13 @@ def run(params: dict, timings: dict) -> dict:
     with atomic_dir(OUT_DIR) as tmp:
         rows = map_jobs(_Convert(hand, tmp, p), jobs, p.workers, "real_mocap", "take", [1] * len(jobs),
                         torch_threads=p.threads, parallel=parallel_params(params))
-        table = pd.DataFrame(rows).sort_values("take").reset_index(drop=True)
+        table = pd.DataFrame(rows, columns=MANIFEST_COLUMNS if not rows else None)
+        table = table.sort_values("take").reset_index(drop=True)
         with atomic_path(tmp / "manifest.parquet") as out:
             table.to_parquet(out, index=False)
-    log.info("%d takes: residual %.2f -> %.2f mm, PD %.2f -> %.2f mm", len(table), _mean(table, "residual_fit_mm"),
-             _mean(table, "residual_repaired_mm"), _mean(table, "pd_fit_mm"), _mean(table, "pd_repaired_mm"))
+    if len(table):
+        log.info("%d takes: residual %.2f -> %.2f mm, PD %.2f -> %.2f mm", len(table), _mean(table, "residual_fit_mm"),
+                 _mean(table, "residual_repaired_mm"), _mean(table, "pd_fit_mm"), _mean(table, "pd_repaired_mm"))
     return summarize(table, skipped, excluded)
 
 

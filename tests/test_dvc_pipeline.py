@@ -71,6 +71,10 @@ TINY_OBJECTS = ("cylinder_can", "box_flat")
 TRAINING = ("train_init", "init_joints", "sphere", "train_disp")
 EVALUATION = ("predict", "fit_mano", "evaluate", "render", "tables")
 SIZE = "size_benchmark"   # GEARS's models, the baselines' and the fit: re-run with any of them
+# ... and so does the real benchmark (it also reads data/frames); the primitives library has none of the real
+# takes' objects, so real_mocap converts no take here and the benchmark scores none (tests/test_real_benchmark.py
+# runs both on real takes)
+BENCHMARKS = (SIZE, "real_benchmark")
 METHODS = ("toch", "manipnet", "grip")
 BASELINES = tuple(f"{stage}@{m}" for stage in ("baseline_features", "train_baseline", "predict_baseline", "fit_baseline")
                   for m in METHODS)
@@ -117,7 +121,7 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         ran = repo.reproduce()
         assert {s.addressing for s in ran} == {"data_sources", "hand_model", "objects", "raw_mocap", "static_grasps",
                                                "obman_seqs", "frames", "cube", *TRAINING, *EVALUATION,
-                                               *BASELINES, SIZE}
+                                               *BASELINES, *BENCHMARKS, "real_mocap"}
         assert (repo_copy / "models/init.pt").is_file() and (repo_copy / "models/disp.pt").is_file()
         assert (repo_copy / "dvclive/train_disp/plots/metrics/train/loss.tsv").is_file()
         scored = json.loads((repo_copy / "metrics/eval.json").read_text())["train"]
@@ -168,12 +172,12 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         # model changes every output after it; the others are read off DVC's status and graph
         # (the stages whose params changed, and everything after them), without running them
         _set_param(repo_copy, "train_disp.lr", 0.0021)
-        assert _stale(repo) == {"train_disp", *EVALUATION, SIZE}
-        assert _ran(repo) == {"train_disp", *EVALUATION, SIZE}
-        assert _stale(repo, "train_init.lr", 0.0031) == {*TRAINING, *EVALUATION, SIZE}
-        assert _stale(repo, "sensor.sphere.k", 32) == {"sphere", "train_disp", *EVALUATION, SIZE}
+        assert _stale(repo) == {"train_disp", *EVALUATION, *BENCHMARKS}
+        assert _ran(repo) == {"train_disp", *EVALUATION, *BENCHMARKS}
+        assert _stale(repo, "train_init.lr", 0.0031) == {*TRAINING, *EVALUATION, *BENCHMARKS}
+        assert _stale(repo, "sensor.sphere.k", 32) == {"sphere", "train_disp", *EVALUATION, *BENCHMARKS}
         # a fitting weight re-runs the fit and the scores only
-        assert _stale(repo, "fit_mano.smooth", 0.2) == {"fit_mano", "evaluate", "render", "tables", SIZE,
+        assert _stale(repo, "fit_mano.smooth", 0.2) == {"fit_mano", "evaluate", "render", "tables", *BENCHMARKS,
                                                         *(f"fit_baseline@{m}" for m in METHODS)}
         # the pictures and the scores are apart: a drawing param re-runs the render stage alone,
         # a scoring param never it
@@ -181,20 +185,20 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
         assert _stale(repo, "evaluate.iv_pitch", 0.004) == {"evaluate", "tables"}
         # a baseline's training param re-runs its training and what follows, never its features
         assert _stale(repo, "baselines.grip.lr", 0.002) == {"train_baseline@grip", "predict_baseline@grip",
-                                                            "fit_baseline@grip", "evaluate", "tables", SIZE}
+                                                            "fit_baseline@grip", "evaluate", "tables", *BENCHMARKS}
         # a frames param re-runs the frames and what follows
         assert _stale(repo, "frames.max_wrist_distance", 0.45) == {"frames", "cube", *TRAINING, *EVALUATION,
-                                                                   *BASELINES, SIZE}
+                                                                   *BASELINES, *BENCHMARKS, "real_mocap"}
         # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist travel on it)
         assert _stale(repo, "raw_mocap.release_fraction", 0.0) == {"raw_mocap", "obman_seqs", "frames", "cube",
-                                                                   *TRAINING, *EVALUATION, *BASELINES, SIZE}
+                                                                   *TRAINING, *EVALUATION, *BASELINES, *BENCHMARKS}
         assert repo.status() == {"data_sources": ["always changed"]}   # every param set back
         # a cube param re-runs the cube and the training on it, not the baselines: they read only
         # the cube stage's object samples, which the side does not change (DVC compares their
         # hashes, so the cube is run for real before the stale stages are read)
         _set_param(repo_copy, "sensor.cube.side", 0.2)
         assert _ran(repo, "cube", single_item=True) == {"cube"}
-        assert _stale(repo) | {"cube"} == {"cube", *TRAINING, *EVALUATION, SIZE}
+        assert _stale(repo) | {"cube"} == {"cube", *TRAINING, *EVALUATION, *BENCHMARKS}
     # the same params give the same model as building it here; the comparison is numeric,
     # since vectorized sin/cos can differ in the last bit between processes
     built = build_open_hand()
