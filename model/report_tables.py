@@ -150,6 +150,17 @@ def real_section(real_scores: dict, final_split: str = "test") -> list[str]:
              "fit above. Every method is given the wrist and the object, none the subject's shape; the truth row is the "
              "repaired capture scored against itself (its own PD / IV; MPJPE 0 checks the scoring). Intervals: 95 % "
              "paired bootstrap over segments.", ""]
+    conversion = real_scores.get("conversion")
+    if conversion:
+        parts += ["The real takes as converted (`real_mocap`; frame-weighted means, mm; the residual is to the "
+                  "MyoHand's captured joints, PD the deepest vertex inside the object per frame):", "",
+                  "| takes | count | frames | residual: fit / repaired | PD: fit / repaired | contacts kept (%) |",
+                  "|---|---|---|---|---|---|"]
+        for split, c in conversion.items():
+            parts.append(f"| {split} | {c['takes']} | {c['frames']} | {c['residual_fit_mm']:.2f} / "
+                         f"{c['residual_repaired_mm']:.2f} | {c['pd_fit_mm']:.2f} / {c['pd_repaired_mm']:.2f} | "
+                         f"{c['contacts_kept_pct']:.1f} |")
+        parts.append("")
     for split in [final_split] + [s for s in ("val", "test") if s != final_split]:
         if split not in real_scores:
             continue

@@ -81,6 +81,21 @@ class RealBenchmarkParams:
                              f"{', '.join(METHODS)}; got {bad or list(self.splits)}")
 
 
+def conversion_summary(takes: pd.DataFrame) -> dict:
+    """Per split of data/real_mocap's manifest and in total: takes, frames and the
+    frame-weighted joint residual and PD (mm) of the joint fit and of the repaired hand, the
+    contacts kept (%)."""
+    out = {}
+    for split, rows in [*takes.groupby("split"), ("all", takes)]:
+        w = rows["frames"] / rows["frames"].sum()
+        out[str(split)] = {"takes": int(len(rows)), "frames": int(rows["frames"].sum()),
+                           **{k: round(float((rows[k] * w).sum()), 3) for k in
+                              ("residual_fit_mm", "residual_repaired_mm", "pd_fit_mm", "pd_repaired_mm")},
+                           "contacts_kept_pct": round(100.0 * float(rows["contacts_kept"].sum())
+                                                      / max(int(rows["finger_contacts"].sum()), 1), 1)}
+    return out
+
+
 def _fit_and_score(hand, hand_data, frames_dir: Path, predictions: dict[str, Path], truth: Path, mean_pose,
                    out_dir: Path, split: str, fit, cfg: RealBenchmarkParams, parallel, given_shape: bool) -> dict:
     """Every method's fit (``given_shape``: each held at the segment's true shape, the mean
@@ -154,6 +169,7 @@ def run(params: dict, timings: dict) -> dict:
                          "rows": [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
                                   for r in grasps.to_dict("records")]}
         timings["grasps"] = round(time.perf_counter() - t0, 1)
+    out["conversion"] = conversion_summary(takes)
     counts = table.groupby("split")["frames"].agg(["count", "sum"])
     out["segments"] = {s: {"segments": int(counts.loc[s, "count"]), "frames": int(counts.loc[s, "sum"])}
                        for s in counts.index}

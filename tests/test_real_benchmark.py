@@ -154,6 +154,9 @@ def test_the_report_shows_every_row_its_interval_and_the_ratios(project):
     text = "\n".join(real_section(out))
     assert text.index("### Real motion (test") < text.index("### Real motion (val")
     assert "#### Real motion (test), every method given the take's shape" in text
+    conv = out["conversion"]
+    assert set(conv) == {"val", "test", "train", "all"} and conv["all"]["takes"] == 3
+    assert f"| all | 3 | {conv['all']['frames']} |" in text
     for label in ("GEARS initializer only", "mean training pose at the wrist", "real train takes' mean joints",
                   "the repaired truth itself"):
         assert label in text
