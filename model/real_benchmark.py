@@ -77,7 +77,7 @@ def truth_fits(hand: HandModel, frames_dir: str | Path, split: str, out_path: st
     for _, seq in split_sequences(frames_dir, split).iterrows():
         seg = read_segment(frames_dir, seq)
         n = len(seg.traj)
-        betas = np.broadcast_to(template_betas(hand, seq["hand_template"]), (n, hand.shapedirs.shape[-1]))
+        betas = np.tile(template_betas(hand, seq["hand_template"]), (n, 1))
         with torch.no_grad():
             joints = hand(*(torch.as_tensor(x, dtype=dtype) for x in (seg.global_orient, seg.hand_pose, betas,
                                                                         seg.transl))).joints.double().numpy()
