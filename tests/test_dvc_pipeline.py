@@ -188,7 +188,7 @@ def test_repro_runs_then_is_up_to_date_and_reruns_only_what_changed(repo_copy):
                                                             "fit_baseline@grip", "evaluate", "tables", *BENCHMARKS}
         # a frames param re-runs the frames and what follows
         assert _stale(repo, "frames.max_wrist_distance", 0.45) == {"frames", "cube", *TRAINING, *EVALUATION,
-                                                                   *BASELINES, *BENCHMARKS, "real_mocap"}
+                                                                   *BASELINES, *BENCHMARKS}
         # a MoCap param re-runs raw_mocap and what reads it (obman_seqs measures its wrist travel on it)
         assert _stale(repo, "raw_mocap.release_fraction", 0.0) == {"raw_mocap", "obman_seqs", "frames", "cube",
                                                                    *TRAINING, *EVALUATION, *BASELINES, *BENCHMARKS}

@@ -25,7 +25,9 @@ from pipeline.data.synth.static import StaticGraspParams
 from pipeline.hand.open_hand.build import OpenHandParams
 from pipeline.parallel import ParallelParams
 from pipeline.params import dataclass_params, load_params
+from model.real_takes import RealMocapParams
 from stages.evaluate import EvaluateParams
+from stages.real_benchmark import RealBenchmarkParams
 from stages.render import RenderParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,6 +51,8 @@ PAIRS = [
     ("fit_mano", FitParams),
     ("evaluate", EvaluateParams),
     ("render", RenderParams),
+    ("real_mocap", RealMocapParams),
+    ("real_benchmark", RealBenchmarkParams),
 ]
 # keys of a section that its stage reads itself, outside the dataclass
 STAGE_KEYS = {"frames": {"workers", "obman_roots"}}

@@ -30,6 +30,7 @@ STAGE_SECTIONS = {
     # the Table 1 baselines' foreach stages, run for their first item (toch)
     "baseline_features": "baseline_features.toch", "train_baseline": "baselines.toch",
     "predict_baseline": "baselines.toch", "fit_baseline": "fit_mano", "size_benchmark": "size_benchmark",
+    "real_mocap": "real_mocap", "real_benchmark": "real_benchmark",
 }
 # stages whose section may be absent (the inference sections default, as for `gears predict`)
 OPTIONAL_SECTIONS = {"predict", "fit_mano", "fit_baseline"}
