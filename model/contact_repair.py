@@ -103,6 +103,8 @@ def repair_contact(hand: HandModel, fit: FitResult, target_joints: torch.Tensor,
         contacts = torch.stack([dist[:, p].min(-1).values < params.contact_mm for p in pads], -1).numpy()
     target_mm = target * 1000.0
     w = weights
+    contact_t = torch.as_tensor(contacts)
+    pad_ids = torch.cat(pads)
 
     def energy(subset: VertexSubset, near: torch.Tensor, pad_index: list[torch.Tensor]) -> torch.Tensor:
         betas, orient, pose, transl = params_t
@@ -116,7 +118,6 @@ def repair_contact(hand: HandModel, fit: FitResult, target_joints: torch.Tensor,
             e = e + w.accel * ((accel ** 2).sum(-1) + 1e-12).sqrt().sum()
         d = _signed_distances(grid, subset.posed(joint_model, betas, full_pose, transl), rot, trans)  # (T,P)
         e = e + params.penetration * (d[:, near].clamp(max=0.0) ** 2).sum()
-        contact_t = torch.as_tensor(contacts)
         for k, index in enumerate(pad_index):
             if contact_t[:, k].any():
                 e = e + params.contact * (d[contact_t[:, k]][:, index].min(-1).values ** 2).sum()
@@ -129,7 +130,6 @@ def repair_contact(hand: HandModel, fit: FitResult, target_joints: torch.Tensor,
             verts = world_vertices()
         with torch.no_grad():
             near_any = (_signed_distances(grid, verts, rot, trans) < REACH * 1000.0).any(0)
-        pad_ids = torch.cat(pads)
         ids = torch.unique(torch.cat([torch.nonzero(near_any).reshape(-1), pad_ids]))
         position = {int(v): i for i, v in enumerate(ids.tolist())}
         near = torch.as_tensor([bool(near_any[v]) for v in ids.tolist()])

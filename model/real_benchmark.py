@@ -29,13 +29,10 @@ import torch
 
 from model.fit_mano import template_betas
 from model.predictions import (read_segment, read_variant_table, split_sequences, variant_rows)
-from model.scoring import METRIC_KEYS, paired_bootstrap, segment_sums
+from model.scoring import METRIC_KEYS, segment_sums
 from pipeline.data.feature_cache import CacheError, column_array, read_row_group, read_sequences, write_row_groups
 from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.hand.layer import HandModel
-
-REFERENCES = ("baseline", "real_mean", "truth")
-
 
 def mean_local_joints(frames_dir: str | Path, split: str = "train") -> np.ndarray:
     """The mean wrist-frame joints (21,3) m over every frame of ``split`` in a frames cache."""
@@ -132,8 +129,3 @@ def ratio_bootstrap(scores: pd.DataFrame, variant: str, reference: str, metric: 
     boot = (sums[0][draws].sum(1) / counts[0][draws].sum(1)) / (sums[1][draws].sum(1) / counts[1][draws].sum(1))
     lo, hi = np.percentile(boot, [2.5, 97.5])
     return {"ratio": round(float(ratio), 4), "ci95": [round(float(lo), 4), round(float(hi), 4)]}
-
-
-def difference(scores: pd.DataFrame, variant: str, reference: str) -> dict:
-    """``variant`` minus ``reference`` per metric with the paired bootstrap interval."""
-    return paired_bootstrap(segment_sums(scores, variant), segment_sums(scores, reference))
