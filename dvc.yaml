@@ -290,6 +290,7 @@ stages:
     - stages/stage.py
     - data/raw_mocap
     - data/obman_seqs
+    - data/real_mocap
     - ${hand.model_path}
     - data/sources/mocap.json
     params:

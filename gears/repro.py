@@ -1,9 +1,10 @@
 """``make repro`` / ``gears repro``: ``dvc repro`` with the pipeline's independent parts side by
 side, two at a time.
 
-The pipeline is cut into jobs (:data:`JOBS`): the data stages; GEARS's trainings; the baselines'
-features and trainings; the baselines' predictions and fits; GEARS's prediction and fit; the
-size benchmark; the real takes' conversion; the real benchmark; the pictures; the scores; the
+The pipeline is cut into jobs (:data:`JOBS`): the hand and the object library; the synthetic
+MoCap and ObMan sequences beside the real takes' conversion; the frames and the cube; GEARS's
+trainings; the baselines' features and trainings; the baselines' predictions and fits; GEARS's
+prediction and fit; the size benchmark; the real benchmark; the pictures; the scores; the
 report. Each job runs as one ``dvc --wait-for-lock
 repro --single-item`` process over its stages, in an order that puts every stage after every
 stage it reads, as soon as every job it reads from is done, at most :data:`LANES` at once, in
@@ -36,13 +37,15 @@ log = logging.getLogger("gears.repro")
 # (job, its last stages: a name, or a foreach group's name for all of its items), in the order
 # they start when several are ready; each job is what its last stages need that no earlier job
 # holds, and a last job ("rest") takes any stage left
-JOBS = (("data", ("cube",)),
+JOBS = (("sources", ("hand_model", "objects")),
+        ("mocap", ("obman_seqs",)),
+        ("real", ("real_mocap",)),
+        ("data", ("cube",)),
         ("gears", ("train_disp",)),
         ("baselines", ("train_baseline",)),
         ("baseline fits", ("fit_baseline",)),
         ("gears fit", ("fit_mano",)),
         ("size", ("size_benchmark",)),
-        ("real", ("real_mocap",)),
         ("real benchmark", ("real_benchmark",)),
         ("evaluate", ("evaluate",)),
         ("render", ("render",)),

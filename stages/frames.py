@@ -1,8 +1,10 @@
 """DVC stage `frames`: canonicalized interaction segments at 30 fps -> data/frames/.
 
-Reads the MoCap root of `data.source` (synthetic: data/raw_mocap; grab: `data.root`) and
-the synthesized ObMan sequences, mirrors left hands to right, selects interaction segments
-and writes the frames cache (pipeline/data/feature_cache.py) and metrics/frames.json.
+Reads the MoCap root of `data.source` (synthetic: data/raw_mocap; grab: `data.root`), the
+synthesized ObMan sequences and, where `frames.real_roots` names them, the real captures
+(data/real_mocap: only their train-object segments, origin "real", join the train split),
+mirrors left hands to right, selects interaction segments and writes the frames cache
+(pipeline/data/feature_cache.py) and metrics/frames.json.
 """
 
 from __future__ import annotations
@@ -34,17 +36,22 @@ def run(params: dict, timings: dict) -> dict:
     cfg = dict(section(params, "frames"))
     workers = int(cfg.pop("workers", 2))
     obman_roots = [str(r) for r in cfg.pop("obman_roots", [])]
+    real_roots = [str(r) for r in cfg.pop("real_roots", None) or []]
     frame_params = dataclass_params(FrameParams, cfg, "frames")
     data = section(params, "data")
-    roots = {mocap_root(data): "mocap", **{r: "obman" for r in obman_roots}}
+    roots = {mocap_root(data): "mocap", **{r: "obman" for r in obman_roots}, **{r: "real" for r in real_roots}}
+    if len(roots) != 1 + len(obman_roots) + len(real_roots):
+        raise ParamsError("params.yaml: frames.obman_roots and frames.real_roots name a root twice")
     table = build_frames(roots, hand_model_path(params), OUT_DIR,
                          frame_params, workers, skip_bad=bool(data.get("skip_bad", False)),
-                         smplx_model_dir=data.get("smplx_model_dir"), parallel=parallel_params(params))
+                         smplx_model_dir=data.get("smplx_model_dir"), parallel=parallel_params(params),
+                         train_only=("real",))
     summary = {"segments": int(len(table)), "frames": int(table["frames"].sum()),
                "per_split": {k: int(v) for k, v in table.groupby("split")["frames"].sum().items()},
                "segments_per_split": {k: int(v) for k, v in table["split"].value_counts().items()},
                "objects": int(table["object"].nunique()), "mirrored_fraction": round(float(table["mirrored"].mean()), 3),
-               "obman_frames": int(table.loc[table["origin"] == "obman", "frames"].sum())}
+               "obman_frames": int(table.loc[table["origin"] == "obman", "frames"].sum()),
+               "real_frames": int(table.loc[table["origin"] == "real", "frames"].sum())}
     return summary
 
 

@@ -55,7 +55,7 @@ PAIRS = [
     ("real_benchmark", RealBenchmarkParams),
 ]
 # keys of a section that its stage reads itself, outside the dataclass
-STAGE_KEYS = {"frames": {"workers", "obman_roots"}}
+STAGE_KEYS = {"frames": {"workers", "obman_roots", "real_roots"}}
 # fields with a default and no params.yaml key: settings the code fixes (init: keep the last epoch)
 CODE_ONLY = {InitTrainParams: {"select_best"}}
 

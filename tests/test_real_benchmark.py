@@ -23,6 +23,7 @@ from model.fit_mano import template_betas
 from model.real_benchmark import ratio_bootstrap
 from model.scoring import METRIC_KEYS
 from pipeline.data.frames import FrameParams
+from pipeline.data.feature_cache import column_array, read_row_group
 from pipeline.data.frames_build import build_frames
 from pipeline.data.myodm.takes import myodm_data_dir
 from pipeline.data.objects import grab_objects, write_library
@@ -129,6 +130,31 @@ def test_a_bad_take_stops_the_conversion_in_one_line_or_is_skipped(project, tmp_
     assert done.returncode == 0, done.stderr[-2000:]
     metrics = json.loads((work / "metrics" / "real_mocap.json").read_text())
     assert metrics["takes"] == 1 and len(metrics["skipped"]) == 1 and "MyoHand_mug_lift.npz" in metrics["skipped"][0]
+
+
+def test_real_takes_join_the_frames_as_train_segments_only(project, tiny_mocap, open_hand_path, tmp_path):
+    """frames.real_roots: the real takes' train-object segments join the train split (origin real); the val and test
+    objects' takes stay out, and the synthetic segments are the very same with or without them."""
+    params = FrameParams(min_frames=20)
+    plain = build_frames({str(tiny_mocap): "mocap"}, open_hand_path, tmp_path / "plain", params, 1)
+    mixed = build_frames({str(tiny_mocap): "mocap", str(project / "data" / "real_mocap"): "real"}, open_hand_path,
+                         tmp_path / "mixed", params, 1, train_only=("real",))
+    real = mixed[mixed["origin"] == "real"]
+    assert set(real["object"]) == {"cylindersmall"} and set(real["split"]) == {"train"} and len(real) >= 1
+    cols = ["sequence", "object", "split", "start", "frames"]
+    assert mixed.loc[mixed["origin"] == "mocap", cols].reset_index(drop=True).equals(plain[cols])
+    synthetic = mixed[mixed["origin"] == "mocap"].reset_index(drop=True)
+    for (_, a), (_, b) in zip(plain.iterrows(), synthetic.iterrows()):   # the synthetic segments' frames, exactly
+        ja, jb = (column_array(read_row_group(tmp_path / part / seq["file"], int(seq["row_group"]), ["joints_local"]),
+                               "joints_local") for part, seq in (("plain", a), ("mixed", b)))
+        assert np.array_equal(ja, jb)
+    empty = tmp_path / "empty_real"
+    (empty / "grab").mkdir(parents=True)          # a conversion that kept no take: the synthetic frames alone
+    alone = build_frames({str(tiny_mocap): "mocap", str(empty): "real"}, open_hand_path, tmp_path / "alone",
+                         params, 1, train_only=("real",))
+    assert alone[cols].equals(plain[cols])
+    with pytest.raises(FileNotFoundError, match="no sequences"):
+        build_frames({str(tiny_mocap): "mocap", str(empty): "obman"}, open_hand_path, tmp_path / "x", params, 1)
 
 
 def test_template_betas_recover_a_shape_exactly(open_hand):

@@ -39,19 +39,22 @@ def test_foreach_groups_are_heads_an_empty_job_is_dropped_and_a_missing_head_ref
 def test_this_pipeline_runs_each_part_once_what_it_reads_is_done():
     deps = stage_graph(ROOT)
     plan = {name: (stages, reads) for name, stages, reads in plan_repro(deps)}
-    assert set(plan["data"][0]) == {"data_sources", "hand_model", "objects", "raw_mocap", "static_grasps",
-                                    "obman_seqs", "frames", "cube"}
-    assert plan["gears"] == (["train_init", "init_joints", "sphere", "train_disp"], {"data"})
+    # the hand and the object library first; then the synthetic MoCap beside the real takes' conversion (it needs
+    # the objects and the hand only), and the frames (which may read the real takes' train objects) after both
+    assert plan["sources"] == (["data_sources", "hand_model", "objects"], set())
+    assert set(plan["mocap"][0]) == {"raw_mocap", "static_grasps", "obman_seqs"} and plan["mocap"][1] == {"sources"}
+    assert plan["real"] == (["real_mocap"], {"sources"})
+    assert plan["data"] == (["frames", "cube"], {"sources", "mocap", "real"})
+    assert plan["gears"] == (["train_init", "init_joints", "sphere", "train_disp"], {"sources", "data"})
     assert {s.split("@")[0] for s in plan["baselines"][0]} == {"baseline_features", "train_baseline"}
     assert {s.split("@")[0] for s in plan["baseline fits"][0]} == {"predict_baseline", "fit_baseline"}
-    assert plan["gears fit"] == (["predict", "fit_mano"], {"data", "gears"})
+    assert plan["gears fit"] == (["predict", "fit_mano"], {"sources", "data", "gears"})
     # the size benchmark needs the trained networks only, the pictures GEARS's fits only
-    assert plan["size"] == (["size_benchmark"], {"data", "gears", "baselines"})
-    assert plan["render"] == (["render"], {"data", "gears fit"})
-    assert plan["evaluate"] == (["evaluate"], {"data", "gears fit", "baseline fits"})
-    # the real takes' conversion needs the objects and the hand only; their benchmark every trained model
-    assert plan["real"] == (["real_mocap"], {"data"})
-    assert plan["real benchmark"] == (["real_benchmark"], {"data", "gears", "baselines", "real"})
+    assert plan["size"] == (["size_benchmark"], {"sources", "gears", "baselines"})
+    assert plan["render"] == (["render"], {"sources", "data", "gears fit"})
+    assert plan["evaluate"] == (["evaluate"], {"sources", "data", "gears fit", "baseline fits"})
+    # the real benchmark needs every trained model
+    assert plan["real benchmark"] == (["real_benchmark"], {"sources", "data", "gears", "baselines", "real"})
     assert plan["tables"] == (["tables"], {"evaluate", "size", "real benchmark"}) and "rest" not in plan
     order = [s for stages, _ in plan.values() for s in stages]
     assert sorted(order) == sorted(deps)

@@ -53,14 +53,19 @@ def root_layout(root: str | Path) -> str:
     return "grab"
 
 
-def list_sequence_files(roots: dict[str, str]) -> list[tuple[Path, str, str]]:
+def list_sequence_files(roots: dict[str, str], may_be_empty: tuple[str, ...] = ()) -> list[tuple[Path, str, str]]:
     """(file, origin, layout) of every sequence under each root (root -> origin): GRAB's
-    ``grab/s*/*.npz`` or InterCap's ``Res/<sub>/<obj>/<seg>/res.pkl``."""
+    ``grab/s*/*.npz`` or InterCap's ``Res/<sub>/<obj>/<seg>/res.pkl``. A root without any is an
+    error, except for the origins ``may_be_empty`` (a logged line)."""
     files = []
     for root, origin in roots.items():
+        if not Path(root).is_dir():
+            raise FileNotFoundError(f"{root}: no such folder (a frames root)")
         layout = root_layout(root)
         found = sorted(Path(root).glob(LAYOUTS[layout]))
-        if not found:
+        if not found and origin in may_be_empty:
+            log.info("%s: no sequences (origin %s)", root, origin)
+        elif not found:
             raise FileNotFoundError(f"{root}: no sequences under {LAYOUTS['grab']} or {LAYOUTS['intercap']}")
         files += [(f, origin, layout) for f in found]
     return files
@@ -114,16 +119,23 @@ def _mesh_digest(path: Path) -> str:
 
 def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: str | Path,
                  params: FrameParams, workers: int, skip_bad: bool = False,
-                 smplx_model_dir: str | Path | None = None, parallel: ParallelParams = ParallelParams()):
-    """Canonicalize every sequence under ``roots`` (root -> origin: "mocap" | "obman") into ``out_dir`` (see
-    :mod:`pipeline.data.feature_cache`; one job per file, fanned out by ``parallel``); returns the sequences table."""
-    files = list_sequence_files(roots)
+                 smplx_model_dir: str | Path | None = None, parallel: ParallelParams = ParallelParams(),
+                 train_only: tuple[str, ...] = ()):
+    """Canonicalize every sequence under ``roots`` (root -> origin: "mocap" | "obman" | "real") into ``out_dir``
+    (see :mod:`pipeline.data.feature_cache`; one job per file, fanned out by ``parallel``); returns the sequences
+    table. The segments of an origin in ``train_only`` are kept only where their object is a train object (the
+    real captures: training data, never a val or test segment), and such a root may hold no sequence at all."""
+    files = list_sequence_files(roots, may_be_empty=train_only)
     ctx = _Context(str(hand_model_path), params, skip_bad, None if smplx_model_dir is None else str(smplx_model_dir))
     results = map_jobs(functools.partial(_segments_of_file, ctx), files, workers, "frames", "file",
                        [1] * len(files), parallel=parallel)
     segments, meshes, digests = [], {}, {}
+    dropped = 0
     for per_file in results:
         for seg, mesh in per_file:
+            if seg.origin in train_only and seg.split != "train":
+                dropped += 1
+                continue
             segments.append(seg)
             if mesh not in digests:
                 digests[mesh] = _mesh_digest(Path(mesh))
@@ -139,5 +151,6 @@ def build_frames(roots: dict[str, str], hand_model_path: str | Path, out_dir: st
             shutil.copyfile(mesh, tmp_dir / "objects" / f"{name}.ply")
         table = write_frames(tmp_dir, segments, {"fps": params.fps, "min_frames": params.min_frames,
                                                  "max_wrist_distance": params.max_wrist_distance})
-    log.info("frames: %d segments, %d frames from %d files", len(table), int(table["frames"].sum()), len(files))
+    log.info("frames: %d segments, %d frames from %d files%s", len(table), int(table["frames"].sum()), len(files),
+             f" ({dropped} segments of {'/'.join(train_only)} val/test objects left out)" if dropped else "")
     return table
