@@ -1383,7 +1383,7 @@ stages:
     - pipeline/params.py
     - pipeline/safe_pickle.py
     - stages/__init__.py
-    - stages/size_benchmark.py
+    - stages/frames.py
     - stages/stage.py
     - data/real_mocap
     - data/frames
@@ -1512,6 +1512,7 @@ stages:
     - pipeline/params.py
     - pipeline/safe_pickle.py
     - stages/__init__.py
+    - stages/frames.py
     - stages/stage.py
     - data/objects
     - models/init.pt

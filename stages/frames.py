@@ -20,6 +20,13 @@ from stages.stage import run_stage
 
 OUT_DIR = Path("data/frames")
 METRICS = Path("metrics/frames.json")
+STAGE_KEYS = ("workers", "obman_roots", "real_roots")   # the stage's own keys of `frames`; the rest are FrameParams
+
+
+def frame_params(params: dict) -> FrameParams:
+    """The frames' FrameParams: params.yaml ``frames`` less the stage's own keys (:data:`STAGE_KEYS`)."""
+    cfg = {k: v for k, v in section(params, "frames").items() if k not in STAGE_KEYS}
+    return dataclass_params(FrameParams, cfg, "frames")
 
 
 def mocap_root(data: dict) -> str:
@@ -33,17 +40,16 @@ def mocap_root(data: dict) -> str:
 
 
 def run(params: dict, timings: dict) -> dict:
-    cfg = dict(section(params, "frames"))
-    workers = int(cfg.pop("workers", 2))
-    obman_roots = [str(r) for r in cfg.pop("obman_roots", [])]
-    real_roots = [str(r) for r in cfg.pop("real_roots", None) or []]
-    frame_params = dataclass_params(FrameParams, cfg, "frames")
+    cfg = section(params, "frames")
+    workers = int(cfg.get("workers", 2))
+    obman_roots = [str(r) for r in cfg.get("obman_roots") or []]
+    real_roots = [str(r) for r in cfg.get("real_roots") or []]
     data = section(params, "data")
     roots = {mocap_root(data): "mocap", **{r: "obman" for r in obman_roots}, **{r: "real" for r in real_roots}}
     if len(roots) != 1 + len(obman_roots) + len(real_roots):
         raise ParamsError("params.yaml: frames.obman_roots and frames.real_roots name a root twice")
     table = build_frames(roots, hand_model_path(params), OUT_DIR,
-                         frame_params, workers, skip_bad=bool(data.get("skip_bad", False)),
+                         frame_params(params), workers, skip_bad=bool(data.get("skip_bad", False)),
                          smplx_model_dir=data.get("smplx_model_dir"), parallel=parallel_params(params),
                          train_only=("real",))
     summary = {"segments": int(len(table)), "frames": int(table["frames"].sum()),

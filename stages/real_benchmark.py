@@ -45,7 +45,7 @@ from pipeline.hand.layer import load_hand_model
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
-from stages.size_benchmark import frame_params
+from stages.frames import frame_params
 from stages.stage import run_stage
 
 REAL_DIR = Path("data/real_mocap")

@@ -34,7 +34,6 @@ from model.size_benchmark import (GEARS, SizeBenchmarkParams, benchmark_mocap_pa
                                   write_benchmark_library)
 from model.trained_predictor import load_predictor
 from pipeline.atomic import atomic_dir, atomic_path
-from pipeline.data.frames import FrameParams
 from pipeline.data.objects import ObjectsParams
 from pipeline.data.sensor_cache import cube_params
 from pipeline.data.synth.mocap import MocapParams, synthesize_mocap
@@ -43,6 +42,7 @@ from pipeline.hand.layer import load_hand_model
 from pipeline.hand.model_file import read_hand_model
 from pipeline.parallel import parallel_params
 from pipeline.params import dataclass_params, hand_model_path, section
+from stages.frames import frame_params
 from stages.stage import run_stage
 
 OBJECTS_DIR = Path("data/objects")
@@ -51,12 +51,6 @@ DISP_MODEL = Path("models/disp.pt")
 BASELINE_MODELS = Path("models/baselines")
 WORK_DIR = Path("data/size_benchmark")
 METRICS = Path("metrics/size_benchmark.json")
-
-
-def frame_params(params: dict) -> FrameParams:
-    """The frames stage's FrameParams (``frames`` less its ``workers`` and ``obman_roots``)."""
-    cfg = {k: v for k, v in section(params, "frames").items() if k not in ("workers", "obman_roots")}
-    return dataclass_params(FrameParams, cfg, "frames")
 
 
 def run(params: dict, timings: dict) -> dict:
