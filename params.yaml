@@ -53,6 +53,7 @@ raw_mocap:
   objects: null           # null: every library object; or a list of names
   grid_pitch: 0.003       # signed-distance grid (m) used while synthesizing
   retries: 2              # a sequence whose grasp search failed tries again with this many other seeds
+  grasp_type_weights: [1.0, 1.0, 1.0, 1.0]  # odds of the grasp types power, precision, tripod, lateral
 
 static_grasps:
   seed: 0

@@ -115,3 +115,17 @@ def test_gears_data_show_and_synth(dataset, tmp_path, open_hand_path):
                  "--hand", str(open_hand_path), "--workers", "1"]) == 0
     files = list((synth_out / "grab").glob("s*/can_*.npz"))
     assert len(files) == 1 and (synth_out / "tools/object_meshes/contact_meshes/can.ply").is_file()
+
+
+def test_grasp_type_odds_draw_each_type_at_its_share_and_equal_odds_draw_as_before():
+    from pipeline.data.synth.grasps import GRASP_TYPES, GraspSettings, draw_grasp_type
+    a, b = np.random.default_rng(7), np.random.default_rng(7)
+    assert [draw_grasp_type(a, (2.0,) * 4) for _ in range(200)] == [GRASP_TYPES[b.integers(4)] for _ in range(200)]
+    rng = np.random.default_rng(0)
+    drawn = [draw_grasp_type(rng, (0.0, 1.0, 0.0, 3.0)) for _ in range(20_000)]
+    share = {t: drawn.count(t) / len(drawn) for t in GRASP_TYPES}
+    assert share["power"] == share["tripod"] == 0.0
+    assert abs(share["lateral"] - 0.75) < 0.015          # binomial sd 0.003: five of them
+    for bad in ((1.0, 1.0), (0.0, 0.0, 0.0, 0.0), (1.0, -1.0, 1.0, 1.0), (1.0, float("nan"), 1.0, 1.0)):
+        with pytest.raises(ValueError, match="type_weights"):
+            GraspSettings(type_weights=bad)

@@ -42,7 +42,9 @@ class GraspSettings:
     """contact_mm: a finger touches when its closest vertex is this near; touch_mm: the
     closing stops a link at this distance (pinch_touch_mm for tip pinches, whose thumb is also
     placed this near); max_penetration_mm: deepest allowed vertex;
-    steps: closing increments per stage; attempts: tries per requested grasp."""
+    steps: closing increments per stage; attempts: tries per requested grasp;
+    type_weights: the relative odds of each of :data:`GRASP_TYPES` (power, precision, tripod,
+    lateral) when no type is asked for (equal: each drawn uniformly, as always)."""
 
     contact_mm: float = 3.0
     touch_mm: float = 0.8
@@ -50,6 +52,22 @@ class GraspSettings:
     max_penetration_mm: float = 2.0
     steps: int = 24
     attempts: int = 80
+    type_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.type_weights, np.float64)
+        if w.shape != (len(GRASP_TYPES),) or not np.all(np.isfinite(w)) or (w < 0).any() or w.sum() <= 0:
+            raise ValueError(f"type_weights must be {len(GRASP_TYPES)} non-negative odds ({', '.join(GRASP_TYPES)}), "
+                             f"not all zero; got {list(self.type_weights)}")
+
+
+def draw_grasp_type(rng: np.random.Generator, weights: tuple[float, ...]) -> str:
+    """One of :data:`GRASP_TYPES` at the odds ``weights`` (equal odds draw ``rng.integers``,
+    so the default keeps every earlier draw, and every byte, as it was)."""
+    if len(set(weights)) == 1:
+        return GRASP_TYPES[rng.integers(len(GRASP_TYPES))]
+    w = np.asarray(weights, np.float64)
+    return GRASP_TYPES[int(rng.choice(len(GRASP_TYPES), p=w / w.sum()))]
 
 
 class GraspSynthesizer:
@@ -113,7 +131,7 @@ class GraspSynthesizer:
             elif pinch_weight > 0.0 and (len(candidates) == 0 or rng.random() < pinch_weight):
                 kind = "pinch"
             else:
-                kind = GRASP_TYPES[rng.integers(len(GRASP_TYPES))]
+                kind = draw_grasp_type(rng, self.settings.type_weights)
             if kind == "pinch":
                 if floor_z is None:
                     raise ValueError("pinch grasps are made from above an object on a table: give floor_z")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 import logging
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +47,10 @@ class MocapParams:
     objects: tuple[str, ...] | None = None   # None: every library object
     grid_pitch: float = 0.003
     retries: int = 2   # a sequence whose grasp search failed tries again with this many other seeds
+    grasp_type_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)   # odds of power, precision, tripod, lateral
+
+    def __post_init__(self) -> None:
+        GraspSettings(type_weights=tuple(self.grasp_type_weights))   # refuses bad odds before any work starts
 
 
 @dataclass(frozen=True)
@@ -125,7 +129,8 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
         # an object that defeated two sequences in a row gets a small budget (fail fast);
         # deterministic, since one object's sequences always run in order in one process
         hard = failures >= 2
-        synth = GraspSynthesizer(right_model, subject.betas, GraspSettings(attempts=15) if hard else GraspSettings())
+        settings = GraspSettings(type_weights=tuple(ctx.params.grasp_type_weights))
+        synth = GraspSynthesizer(right_model, subject.betas, replace(settings, attempts=15) if hard else settings)
         right, left = HandPoser(right_model, subject.betas), HandPoser(left_model, subject.betas)
         seq = None
         for retry in range(1 if hard else ctx.params.retries + 1):  # a failed sequence retries with other seeds
