@@ -37,7 +37,10 @@ def test_a_missing_object_mesh_is_named(tiny_mocap, open_hand_path, tmp_path):
     mesh.unlink()
     with pytest.raises(DataFormatError, match="object mesh not found"):
         build_frames({str(tmp_path / "raw"): "mocap"}, open_hand_path, tmp_path / "frames", FrameParams(), workers=1)
-    with pytest.raises(FileNotFoundError, match="no sequences"):
+    with pytest.raises(FileNotFoundError, match="empty: no such folder"):
+        build_frames({str(tmp_path / "empty"): "mocap"}, open_hand_path, tmp_path / "frames", FrameParams(), workers=1)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="empty: no sequences under"):
         build_frames({str(tmp_path / "empty"): "mocap"}, open_hand_path, tmp_path / "frames", FrameParams(), workers=1)
 
 
