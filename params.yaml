@@ -72,7 +72,7 @@ frames:
   sides: [right, left]     # hands read from each file (left hands are mirrored to right)
   workers: 2
   obman_roots: [data/obman_seqs]  # GRAB-layout roots of sequences synthesized from static grasps
-  real_roots: []           # GRAB-layout roots of real captures ([data/real_mocap]: the real_mocap stage's takes);
+  real_roots: [data/real_mocap]  # GRAB-layout roots of real captures ([data/real_mocap]: the real_mocap stage's takes);
                            # only their train-object segments join (the train split, origin real)
 
 sensor:
