@@ -27,6 +27,7 @@ from pipeline.parallel import ParallelParams
 from pipeline.params import dataclass_params, load_params
 from model.real_takes import RealMocapParams
 from stages.evaluate import EvaluateParams
+from stages.frames import STAGE_KEYS as FRAMES_STAGE_KEYS
 from stages.real_benchmark import RealBenchmarkParams
 from stages.render import RenderParams
 
@@ -55,7 +56,7 @@ PAIRS = [
     ("real_benchmark", RealBenchmarkParams),
 ]
 # keys of a section that its stage reads itself, outside the dataclass
-STAGE_KEYS = {"frames": {"workers", "obman_roots", "real_roots"}}
+STAGE_KEYS = {"frames": set(FRAMES_STAGE_KEYS)}
 # fields with a default and no params.yaml key: settings the code fixes (init: keep the last epoch)
 CODE_ONLY = {InitTrainParams: {"select_best"}}
 
