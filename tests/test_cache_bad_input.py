@@ -105,7 +105,7 @@ def test_an_intercap_root_without_smplx_stops_the_frames_stage_with_one_line(tmp
     params = yaml.safe_load((root / "params.yaml").read_text())
     params["hand"]["model_path"] = str(open_hand_path)
     params["data"].update(source="intercap", root=str(tmp_path / "InterCap"))
-    params["frames"].update(workers=1, obman_roots=[])
+    params["frames"].update(workers=1, obman_roots=[], real_roots=[])
     work = tmp_path / "work"
     work.mkdir()
     (work / "params.yaml").write_text(yaml.safe_dump(params))
