@@ -361,6 +361,7 @@ stages:
     - model/device.py
     - model/disp_net.py
     - model/distributed.py
+    - model/fit_mano.py
     - model/init_net.py
     - model/losses.py
     - model/model_inputs.py
@@ -383,6 +384,8 @@ stages:
     - pipeline/data/splits.py
     - pipeline/errors.py
     - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
     - pipeline/geometry/mirror.py
     - pipeline/geometry/object_field.py
     - pipeline/geometry/object_frame.py
@@ -429,6 +432,7 @@ stages:
     - model/device.py
     - model/disp_net.py
     - model/distributed.py
+    - model/fit_mano.py
     - model/init_joints.py
     - model/init_net.py
     - model/losses.py
@@ -452,6 +456,8 @@ stages:
     - pipeline/data/splits.py
     - pipeline/errors.py
     - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
     - pipeline/geometry/mirror.py
     - pipeline/geometry/object_field.py
     - pipeline/geometry/object_frame.py
@@ -476,6 +482,7 @@ stages:
     - data/frames
     - data/cube
     params:
+    - hand.model_path
     - init_joints
     - train_init
     outs:
@@ -546,6 +553,7 @@ stages:
     - model/device.py
     - model/disp_net.py
     - model/distributed.py
+    - model/fit_mano.py
     - model/init_net.py
     - model/losses.py
     - model/model_inputs.py
@@ -568,6 +576,8 @@ stages:
     - pipeline/data/splits.py
     - pipeline/errors.py
     - pipeline/geometry/__init__.py
+    - pipeline/geometry/distance_grid.py
+    - pipeline/geometry/kabsch.py
     - pipeline/geometry/mirror.py
     - pipeline/geometry/object_field.py
     - pipeline/geometry/object_frame.py

@@ -12,7 +12,8 @@ An item (T = window, N = cube points, K = sphere points), float32 unless noted:
 ``traj`` (T,252); ``joints`` (T,21,3) ground truth in the wrist frame; ``cube`` (T,N,6)
 points + normals in the wrist frame, zero where ``cube_valid`` (T,) bool is False; with a
 sphere cache also ``init_joints`` (T,21,3) (the joints the sensor sat at), ``sphere``
-(T,21,K,6) points + normals in each joint's template frame and ``sphere_mask`` (T,21,K) bool.
+(T,21,K,6) points + normals in each joint's template frame and ``sphere_mask`` (T,21,K) bool;
+given the hand model also ``betas`` (S,): the segment's subject shape (its template's).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from model.fit_mano import template_betas
 from pipeline.data.feature_cache import (CacheError, check_schema, column_array, read_object_samples, read_row_group,
                                          read_sequences)
 from pipeline.data.sensor_cache import unpack_sphere
@@ -56,7 +58,8 @@ class WindowDataset(Dataset):
     cache smaller than the segments a training epoch draws from builds each segment again
     for each of its windows);
     objects: keep only the segments of these objects (None: all); with_cube: False leaves
-    the cube out of the items (the displacement network does not read it).
+    the cube out of the items (the displacement network does not read it); hand: the hand
+    model whose shape space gives each segment's ``betas`` (None: items carry no shape).
 
     ``segment_item(i, start, length)`` reads frames of one whole segment (row ``i`` of
     ``sequences``) in the same item layout, for per-segment inference.
@@ -65,7 +68,8 @@ class WindowDataset(Dataset):
     def __init__(self, frames_dir: str | Path, cube_dir: str | Path, splits: tuple[str, ...] = ("train",),
                  window: int = 30, stride: int = 15, include_synthetic: bool = True,
                  cube_points: int | None = None, sphere_dir: str | Path | None = None, sphere_k: int | None = None,
-                 cache_size: int = 8, objects: tuple[str, ...] | None = None, with_cube: bool = True) -> None:
+                 cache_size: int = 8, objects: tuple[str, ...] | None = None, with_cube: bool = True,
+                 hand=None) -> None:
         self.frames_dir, self.cube_dir = Path(frames_dir), Path(cube_dir)
         self.sphere_dir = None if sphere_dir is None else Path(sphere_dir)
         self.window, self.cube_points, self.cache_size = window, cube_points, cache_size
@@ -91,6 +95,7 @@ class WindowDataset(Dataset):
         self.windows = np.array([(i, s) for i, n in enumerate(self.sequences["frames"])
                                  for s in window_starts(int(n), window, stride)], dtype=np.int64).reshape(-1, 2)
         self._cache: OrderedDict = OrderedDict()
+        self.betas = None if hand is None else segment_betas(hand, self.sequences)
 
     def __len__(self) -> int:
         return len(self.windows)
@@ -161,4 +166,20 @@ class WindowDataset(Dataset):
             out["init_joints"] = torch.from_numpy(d["sensor_joints"][sl].copy())
             out["sphere"] = torch.from_numpy(d["sphere"][sl].copy())
             out["sphere_mask"] = torch.from_numpy(d["sphere_mask"][sl].copy())
+        if self.betas is not None:
+            out["betas"] = torch.from_numpy(self.betas[i].copy())
         return out
+
+
+def segment_betas(hand, sequences) -> np.ndarray:
+    """(N,S) float32: the shape of each row of ``sequences`` (a frames index with
+    ``hand_template``), its template's beta in ``hand``'s shape space
+    (:func:`model.fit_mano.template_betas`), solved once per distinct template."""
+    solved: dict[bytes, np.ndarray] = {}
+    out = np.zeros((len(sequences), int(hand.shapedirs.shape[-1])), np.float32)
+    for i, template in enumerate(sequences["hand_template"]):
+        key = np.asarray(template, np.float32).tobytes()
+        if key not in solved:
+            solved[key] = template_betas(hand, template).astype(np.float32)
+        out[i] = solved[key]
+    return out

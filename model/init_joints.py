@@ -71,8 +71,8 @@ class NoiseModel:
 
 def predict_segment(model: torch.nn.Module, dataset: WindowDataset, i: int, chunk_frames: int = 512) -> np.ndarray:
     """The initializer's joints (T,21,3) float32 (wrist frame, metres) for every frame of
-    segment ``i`` of ``dataset`` (a dataset with the cube), ``chunk_frames`` at a time, on
-    the model's device."""
+    segment ``i`` of ``dataset`` (a dataset with the cube; its items' ``betas``, when it gives
+    them, are the network's shape input), ``chunk_frames`` at a time, on the model's device."""
     n = int(dataset.sequences["frames"].iloc[i])
     out = []
     model.eval()
@@ -81,7 +81,8 @@ def predict_segment(model: torch.nn.Module, dataset: WindowDataset, i: int, chun
         for start in range(0, n, chunk_frames):
             item = dataset.segment_item(i, start, min(chunk_frames, n - start))
             x = [item[k][None].to(dev) for k in ("traj", "cube", "cube_valid")]
-            out.append(model(*x)[0].cpu().numpy())
+            betas = item["betas"][None].to(dev) if "betas" in item else None
+            out.append(model(*x, betas)[0].cpu().numpy())
     return np.concatenate(out).astype(np.float32)
 
 

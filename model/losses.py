@@ -82,8 +82,9 @@ def gears_loss(init_joints: torch.Tensor, displacement: torch.Tensor, gt_joints:
 
 
 def init_batch_loss(model, batch: dict) -> torch.Tensor:
-    """L_init of a JointInitNet on a batch with ``traj``, ``cube``, ``cube_valid``, ``joints``."""
-    return init_loss(model(batch["traj"], batch["cube"], batch["cube_valid"]), batch["joints"])
+    """L_init of a JointInitNet on a batch with ``traj``, ``cube``, ``cube_valid``, ``joints``
+    (and ``betas`` (B,S), the subjects' shapes, when the dataset gives them)."""
+    return init_loss(model(batch["traj"], batch["cube"], batch["cube_valid"], batch.get("betas")), batch["joints"])
 
 
 def disp_batch_loss(model, batch: dict, kind: str = "mse", surface_weight: float = 0.0) -> torch.Tensor:

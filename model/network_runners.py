@@ -23,16 +23,22 @@ class NetworkJoints:
 
 
 def run_init_net(net: JointInitNet, traj_feature: np.ndarray, cube: np.ndarray, valid: np.ndarray,
-                 chunk_frames: int = 512) -> np.ndarray:
+                 chunk_frames: int = 512, betas: np.ndarray | None = None) -> np.ndarray:
     """Initialized joints (T,21,3) float32, wrist frame, from traj (T,252), cube (T,N,6),
-    valid (T,); the network is per frame, run ``chunk_frames`` at a time on its device."""
+    valid (T,) and the subject's shape betas (S,) (None: unknown; read only by a network
+    with a shape input); the network is per frame, run ``chunk_frames`` at a time on its device."""
     out = []
     dev = next(net.parameters()).device
+    shape = None
+    if betas is not None and net.shape_dim:
+        if len(betas) != net.shape_dim:
+            raise ValueError(f"betas has {len(betas)} values, the initializer reads {net.shape_dim}")
+        shape = torch.as_tensor(np.asarray(betas, np.float32))[None].to(dev)
     with torch.no_grad():
         for a in range(0, len(traj_feature), chunk_frames):
             sl = slice(a, a + chunk_frames)
             x = (torch.as_tensor(v[sl])[None].to(dev) for v in (traj_feature, cube, valid))
-            out.append(net(*x)[0].cpu().numpy())
+            out.append(net(*x, shape)[0].cpu().numpy())
     return np.concatenate(out).astype(np.float32)
 
 

@@ -130,13 +130,15 @@ def variant_rows(variant: str, name: str, values: dict[str, np.ndarray]) -> pa.T
 
 
 def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: str | Path, split: str,
-                  out_path: str | Path, init_name: str = "the initializer") -> pd.DataFrame:
+                  out_path: str | Path, init_name: str = "the initializer", given_shape: bool = False) -> pd.DataFrame:
     """Network joints (full and init_only, world) for every segment of ``split`` written to
     ``out_path``, the initializer fed the first ``predictor.sensors.cube.points`` cached cube
     points (the caches must hold what the initializer ``init_name`` was trained on, see
     :func:`model.model_inputs.check_cube_cache`); returns per-segment rows (sequence,
     object, frames, mpjpe_mm (21 joints) and mpjpe20_mm (the 20 predicted: the wrist is an
-    input) per variant: the network joints against the ground truth, wrist frame)."""
+    input) per variant: the network joints against the ground truth, wrist frame).
+    ``given_shape``: the initializer is given each segment's true shape (its template's
+    betas) when it reads one."""
     frames_dir, cube_dir = Path(frames_dir), Path(cube_dir)
     check_cube_cache(frames_dir, cube_dir, predictor.sensors, init_name)
     cube_points = predictor.sensors.cube.points
@@ -154,8 +156,9 @@ def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: s
             base = ObjectPoints(*samples[obj_name])
             views[(obj_name, mirrored)] = base.mirrored() if mirrored else base
         seg = read_segment(frames_dir, seq, cube_dir, samples[obj_name], cube_points)
+        shape = template_betas(predictor.hand, seq["hand_template"]) if given_shape else None
         joints = predictor.network_joints(views[(obj_name, mirrored)], seg.scene, seg.traj, seg.name,
-                                          cube=(seg.cube, seg.cube_valid))
+                                          cube=(seg.cube, seg.cube_valid), betas=shape)
         row = {"sequence": seg.name, "object": obj_name, "frames": len(seg.traj)}
         for variant, local in (("full", joints.full), ("init_only", joints.init)):
             tables.append(variant_rows(variant, seg.name, {"joints": wrist_to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))

@@ -121,14 +121,16 @@ class GearsPredictor:
         self.cube_spec = CubeSpec(cube.side, tuple(cube.center), cube.points, cube.max_wrist_distance)
 
     def network_joints(self, obj: ObjectPoints, scene: Scene, traj_feature: np.ndarray, name: str,
-                       cube: tuple[np.ndarray, np.ndarray] | None = None) -> NetworkJoints:
+                       cube: tuple[np.ndarray, np.ndarray] | None = None,
+                       betas: np.ndarray | None = None) -> NetworkJoints:
         """Steps 3-4 on a canonical scene: obj the object's sample (mirrored when the scene
         is), traj_feature (T,252); cube: a precomputed (cube (T,N,6), valid (T,)) input (the
-        cached one), else sensed here. Sensor draws are seeded by (seed, name)."""
+        cached one), else sensed here; betas (S,): the subject's shape, for an initializer
+        that reads it (None: unknown). Sensor draws are seeded by (seed, name)."""
         s, q = self.sensors, self.params.predict
         if cube is None:
             cube = cube_input(obj, scene, self.cube_spec, sequence_seed(q.seed, name))
-        init = run_init_net(self.init_net, traj_feature, cube[0], cube[1], q.chunk_frames)
+        init = run_init_net(self.init_net, traj_feature, cube[0], cube[1], q.chunk_frames, betas)
         full = init
         if self.disp_net is not None:
             rng = sequence_seed(q.seed, name)
@@ -141,7 +143,10 @@ class GearsPredictor:
         """The whole method on one trajectory and its object's mesh (own frame, metres; for a
         left hand as it is in the left hand's world). ``name`` seeds the object sample. The
         trajectory's ``betas``, when given, are the fit's shape (held fixed; a left hand's are
-        those of the mirrored right model, as MANO's left hand shares the right one's shape)."""
+        those of the mirrored right model, as MANO's left hand shares the right one's shape)
+        and the initializer's shape input when it has one."""
+        if traj.betas is not None and len(traj.betas) != self.hand.num_betas:
+            raise TrajectoryInputError(f"betas has {len(traj.betas)} values, the hand model has {self.hand.num_betas}")
         s = self.sensors
         scene = canonical_scene(traj, s.fps)
         mirrored = traj.side == "left"
@@ -152,11 +157,9 @@ class GearsPredictor:
         nearest, _ = nearest_object_points(ObjectField(mesh), scene.wrist_pos, scene.object_rot,
                                            scene.object_transl, mirrored=mirrored)
         feature = trajectory_features(scene.wrist_pos, scene.wrist_rot, nearest)
-        joints = self.network_joints(obj, scene, feature, name)
+        joints = self.network_joints(obj, scene, feature, name, betas=traj.betas)
         target = wrist_to_world(joints.full, scene.wrist_pos, scene.wrist_rot)
         track = ObjectTrack.from_mesh(mirrored_mesh(mesh) if mirrored else mesh, scene.object_rot, scene.object_transl)
-        if traj.betas is not None and len(traj.betas) != self.hand.num_betas:
-            raise TrajectoryInputError(f"betas has {len(traj.betas)} values, the hand model has {self.hand.num_betas}")
         fit = fit_hand(self.hand, target, self.params.fit, track, traj.betas)
         return self._at_input_rate(fit, target, wrist_to_world(joints.init, scene.wrist_pos, scene.wrist_rot), traj)
 

@@ -36,7 +36,9 @@ class InitTrainParams:
     eta_min 5e-5, cube_points 2000, profile "paper". threads: torch intra-op threads;
     workers: DataLoader processes (0: in the training process); cache_segments: decoded
     segments each dataset keeps (see :class:`model.dataset.WindowDataset`); device: auto | cpu |
-    cuda (:func:`model.device.resolve_device`)."""
+    cuda (:func:`model.device.resolve_device`); shape_input: the network reads each
+    sequence's subject shape (MANO beta), dropped to zeros for a ``shape_dropout`` share of
+    the training sequences (see :class:`model.init_net.JointInitNet`)."""
 
     profile: str = "default"
     epochs: int = 10
@@ -54,9 +56,13 @@ class InitTrainParams:
     cache_segments: int = 1024
     device: str = "auto"
     select_best: bool = False    # keep the lowest-val-loss weights instead of the last
+    shape_input: bool = False
+    shape_dropout: float = 0.5
 
     def __post_init__(self) -> None:
         check_device(self.device, "train_init")
+        if not 0.0 <= self.shape_dropout <= 1.0:
+            raise ValueError(f"train_init.shape_dropout must be in [0, 1], got {self.shape_dropout}")
 
 
 @dataclass(frozen=True)
@@ -118,22 +124,37 @@ def train_objects(frames_dir: str | Path) -> list[str]:
     return sorted(seqs.loc[seqs["split"] == "train", "object"].unique().tolist())
 
 
+def init_net_for(params: InitTrainParams, hand=None) -> JointInitNet:
+    """A fresh initializer of ``params``' profile; with ``shape_input`` it reads the shape
+    space of ``hand`` (the hand model; required then)."""
+    if not params.shape_input:
+        return JointInitNet(**init_net_profile(params.profile))
+    if hand is None:
+        raise ValueError("train_init.shape_input needs the hand model (its shape space)")
+    return JointInitNet(**init_net_profile(params.profile), shape_dim=hand.num_betas,
+                        shape_dropout=params.shape_dropout)
+
+
 def train_init_net(frames_dir: str | Path, cube_dir: str | Path, params: InitTrainParams, run_dir: str | Path,
                    *, live_dir: str | Path | None = None, objects: tuple[str, ...] | None = None,
-                   progress: bool = True) -> TrainResult:
+                   progress: bool = True, hand=None) -> TrainResult:
     """Train the initializer on the train windows (of ``objects`` only, when given),
-    validating on the val split; checkpoints in ``run_dir``, DVCLive in ``live_dir``."""
+    validating on the val split; checkpoints in ``run_dir``, DVCLive in ``live_dir``;
+    ``hand``: the hand model, whose shape space gives the segments' betas (needed with
+    ``params.shape_input``)."""
     if params.threads:
         torch.set_num_threads(params.threads)
+    shape_hand = hand if params.shape_input else None
     train_set = WindowDataset(frames_dir, cube_dir, ("train",), params.window, params.stride,
                               include_synthetic=params.use_synthetic, cube_points=params.cube_points, objects=objects,
-                              cache_size=params.cache_segments)
+                              cache_size=params.cache_segments, hand=shape_hand)
     val_set = WindowDataset(frames_dir, cube_dir, ("val",), params.window, params.stride,
-                            include_synthetic=False, cube_points=params.cube_points, cache_size=params.cache_segments)
+                            include_synthetic=False, cube_points=params.cube_points, cache_size=params.cache_segments,
+                            hand=shape_hand)
     if not len(train_set):
         raise ValueError(f"{frames_dir}: no training windows of {params.window} frames")
     seed_everything(params.seed)
-    model = JointInitNet(**init_net_profile(params.profile))
+    model = init_net_for(params, hand)
     start_at_mean_pose(model, mean_joints(train_set))
     tag = cache_fingerprint(frames_dir, cube_dir) + f"|objects={list(objects) if objects else None}"
     return train(model, train_set, init_batch_loss, train_config(params), run_dir,

@@ -3,7 +3,8 @@
 Runs models/init.pt (refused when its record disagrees with train_init.cube_points or
 with the frames / cube caches) over every segment of every split (params ``init_joints``; the train
 split's joints made test-like by ``train_mode``, see :mod:`model.init_joints`; ``kfold``
-also reads ``train_init`` to train its fold models) and writes the partitioned Parquet cache
+also reads ``train_init`` to train its fold models; a shape-reading initializer is fed each
+segment's beta, from its hand template in hand.model_path's shape space) and writes the partitioned Parquet cache
 plus metrics/init_joints.json (MPJPE of the stored joints per split, the train split's
 plain error, the noise's size). ``error_scale`` below 1 (issue 16's ceiling diagnosis)
 stores, for every split, the truth plus that fraction of each stored joint's error.
@@ -23,11 +24,12 @@ from model.dataset import WindowDataset
 from model.device import resolve_device
 from model.init_joints import (InitJointsParams, add_noise, calibrate_noise, ground_truth, kfold_groups, mpjpe_mm,
                                predict_segment, scale_error, write_init_joints)
-from model.model_inputs import check_cube_cache, check_params, sensor_settings
+from model.model_inputs import check_cube_cache, check_hand, check_params, sensor_settings
 from model.model_io import load_model
 from model.training import InitTrainParams, train_init_net, train_objects
 from pipeline.data.feature_cache import CacheError, read_sequences
-from pipeline.params import dataclass_params, section
+from pipeline.hand.layer import load_hand_model
+from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -48,8 +50,13 @@ def run(params: dict, timings: dict) -> dict:
     check_params({"train_init": {"cube_points": train_cfg.cube_points}}, "params.yaml", {str(MODEL): saved.inputs})
     check_cube_cache(FRAMES_DIR, CUBE_DIR, sensor_settings((str(MODEL), saved.inputs), None), str(MODEL))
     model = saved.net.to(device)
+    hand = None
+    if train_cfg.shape_input or saved.net.shape_dim:   # the segments' betas, in the shape space it was trained on
+        check_hand(hand_model_path(params), "params.yaml: hand.model_path", {str(MODEL): saved.inputs})
+        hand = load_hand_model(hand_model_path(params))
     splits = tuple(sorted(read_sequences(FRAMES_DIR)["split"].unique()))
-    ds = WindowDataset(FRAMES_DIR, CUBE_DIR, splits, include_synthetic=True, cube_points=train_cfg.cube_points)
+    ds = WindowDataset(FRAMES_DIR, CUBE_DIR, splits, include_synthetic=True, cube_points=train_cfg.cube_points,
+                       hand=hand)
     seqs = ds.sequences
     names = seqs["sequence"].astype(str).tolist()
     pred, gt = {}, {}
@@ -73,7 +80,8 @@ def run(params: dict, timings: dict) -> dict:
         for f, group in enumerate(kfold_groups(objects, cfg.folds, cfg.seed)):
             rest = tuple(o for o in objects if o not in group)
             log.info("fold %d/%d: predicting %s", f + 1, cfg.folds, ", ".join(group))
-            fold_model = train_init_net(FRAMES_DIR, CUBE_DIR, train_cfg, RUN_DIR / f"fold{f}", objects=rest).model
+            fold_model = train_init_net(FRAMES_DIR, CUBE_DIR, train_cfg, RUN_DIR / f"fold{f}", objects=rest,
+                                        hand=hand).model
             fold_model.to(device)
             torch.set_num_threads(cfg.threads)
             for i in np.flatnonzero((seqs["split"] == "train") & seqs["object"].isin(group)):

@@ -11,7 +11,8 @@ truth itself (``truth``) fitted and scored as the evaluate stage does
 reported): the :func:`model.scoring.summary` of every variant, GEARS's MPJPE over each
 reference's as a ratio with its paired bootstrap interval, and the error per joint and per
 phase (contact / free frames); ``with_shape``: the same with every method given the take's
-true shape (held fixed in the MANO fit, the mean pose built with it). ``grasps``: the real takes' grasps against the synthetic
+true shape (held fixed in the MANO fit, the mean pose built with it; an initializer that reads
+the shape is given it too). ``grasps``: the real takes' grasps against the synthetic
 training data's, a distance per statistic (:mod:`model.grasp_statistics`), drawn in
 plots/real_benchmark/grasps.png. Work data goes to data/real_benchmark/, replaced whole.
 """
@@ -31,7 +32,7 @@ from model.baselines.common import load_baseline
 from model.baselines.settings import method_params
 from model.grasp_statistics import collect, compare, comparison_plot, grasp_statistics, sample_segments
 from model.inference_params import inference_params
-from model.predictions import fit_split, mean_train_pose
+from model.predictions import fit_split, mean_train_pose, predict_split
 from model.real_benchmark import (joint_phase_errors, mean_local_joints, placed_predictions, ratio_bootstrap,
                                   truth_fits)
 from model.scoring import METRIC_KEYS, score_split, summary
@@ -155,7 +156,12 @@ def run(params: dict, timings: dict) -> dict:
             truth = truth_fits(hand, work / "frames", split, part / "truth.parquet")
             out[split] = _fit_and_score(hand, hand_data, work / "frames", files, truth, mean_pose, part / "fits", split,
                                         fit, cfg, parallel, given_shape=False)
-            out[split]["with_shape"] = _fit_and_score(hand, hand_data, work / "frames", files, truth, mean_pose,
+            shaped = dict(files)
+            if predictor.init_net.shape_dim:   # GEARS reads the shape too: its networks run again, given it
+                shaped[GEARS] = part / "predictions" / "gears_with_shape.parquet"
+                predict_split(predictor, work / "frames", work / "cube", split, shaped[GEARS], str(INIT_MODEL),
+                              given_shape=True)
+            out[split]["with_shape"] = _fit_and_score(hand, hand_data, work / "frames", shaped, truth, mean_pose,
                                                       part / "fits_with_shape", split, fit, cfg, parallel,
                                                       given_shape=True)
             timings[split] = round(time.perf_counter() - t0, 1)

@@ -6,6 +6,8 @@ epoch's losses for `dvc exp show`), checkpoints every epoch under models/checkpo
 killed run resumes there), and writes metrics/train_init.json (epochs, the last epoch's losses).
 The model file records what it was trained on (:func:`model.model_inputs.init_inputs`: the
 caches' frame rate and cube settings, train_init.cube_points, the sha256 of hand.model_path).
+With ``train_init.shape_input`` the network also reads each segment's subject shape (the beta of
+its hand template in hand.model_path's shape space).
 Under ``torchrun`` every rank trains (data-parallel, :mod:`model.distributed`) and rank 0 alone
 writes the checkpoints, the logs, the model and the metrics.
 """
@@ -19,6 +21,7 @@ from model.model_inputs import file_sha256, init_inputs
 from model.model_io import save_model
 from model.training import InitTrainParams, train_init_net
 from pipeline.errors import exit_process
+from pipeline.hand.layer import load_hand_model
 from pipeline.params import dataclass_params, hand_model_path, section
 from stages.stage import run_stage
 
@@ -32,8 +35,10 @@ METRICS = Path("metrics/train_init.json")
 
 def run(params: dict, timings: dict) -> dict:
     cfg = dataclass_params(InitTrainParams, section(params, "train_init"), "train_init")
-    hand_sha256 = file_sha256(hand_model_path(params))
-    result = train_init_net(FRAMES_DIR, CUBE_DIR, cfg, RUN_DIR, live_dir=LIVE_DIR)
+    hand_path = hand_model_path(params)
+    hand_sha256 = file_sha256(hand_path)
+    hand = load_hand_model(hand_path) if cfg.shape_input else None   # its shape space gives the segments' betas
+    result = train_init_net(FRAMES_DIR, CUBE_DIR, cfg, RUN_DIR, live_dir=LIVE_DIR, hand=hand)
     if not main_process():
         return {}
     save_model(result.model, MODEL, init_inputs(FRAMES_DIR, CUBE_DIR, cfg.cube_points, hand_sha256,

@@ -291,3 +291,68 @@ def test_model_file_errors(tmp_path, open_hand_path):
     torch.save({"kind": "Nope", "config": {}, "state_dict": {}, "inputs": inputs}, tmp_path / "kind.pt")
     with pytest.raises(ModelFileError, match="unknown model kind"):
         load_model(tmp_path / "kind.pt")
+
+
+def _init_batch(b=2, t=4, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return (torch.randn(b, t, 252, generator=g) * 0.1, torch.randn(b, t, 32, 6, generator=g) * 0.05,
+            torch.ones(b, t, dtype=torch.bool))
+
+
+def test_init_net_shape_input_reads_beta_and_unknown_is_zeros():
+    torch.manual_seed(0)
+    net = JointInitNet(**{**init_net_profile("default"), "dropout": 0.0}, shape_dim=10).eval()
+    x = _init_batch()
+    betas = torch.tensor([[1.5, -2.0, 0.5, 0, 0, 0, 0, 0, 0, 0], [-1.0, 0.3, 0, 0, 0, 0, 0, 0, 0, 2.0]])
+    unknown = net(*x)
+    assert torch.equal(unknown, net(*x, torch.zeros(2, 10)))
+    shaped = net(*x, betas)
+    assert (shaped - unknown)[..., 1:, :].abs().amax() > 1e-4       # the shape moves the joints
+    assert torch.equal(shaped[1:], net(*(v[1:] for v in x), betas[1:]))   # each sequence its own beta
+    assert torch.equal(shaped[..., 0, :], torch.zeros(2, 4, 3))
+    with pytest.raises(ValueError, match=r"betas must have shape \(2, 10\)"):
+        net(*x, torch.zeros(2, 9))
+    # in training, shape_dropout 1 feeds every sequence zeros: the unknown shape's output
+    drop = JointInitNet(**{**init_net_profile("default"), "dropout": 0.0}, shape_dim=10, shape_dropout=1.0)
+    drop.load_state_dict(net.state_dict())
+    assert torch.equal(drop.train()(*x, betas), unknown)
+    assert torch.equal(drop.eval()(*x, betas), shaped)
+
+
+def test_a_shape_blind_init_net_ignores_beta_and_records_no_shape():
+    torch.manual_seed(0)
+    net = JointInitNet(**init_net_profile("default")).eval()
+    x = _init_batch()
+    assert torch.equal(net(*x), net(*x, torch.ones(2, 10)))
+    assert "shape_dim" not in net.config and net.head[0].in_features == 64 + 252
+    torch.manual_seed(0)
+    shaped = JointInitNet(**init_net_profile("default"), shape_dim=10, shape_dropout=0.25)
+    assert shaped.config["shape_dim"] == 10 and shaped.config["shape_dropout"] == 0.25
+    assert shaped.head[0].in_features == 64 + 252 + 10
+    with pytest.raises(ValueError, match="shape_dropout"):
+        JointInitNet(shape_dim=10, shape_dropout=1.5)
+
+
+def test_a_shape_reading_init_net_round_trips_through_its_model_file(tmp_path, open_hand_path):
+    torch.manual_seed(3)
+    net = JointInitNet(**init_net_profile("default"), shape_dim=10).eval()
+    saved = load_model(save_model(net, tmp_path / "init.pt", oracle_inputs(net, open_hand_path)))
+    assert saved.net.shape_dim == 10 and saved.net.config == net.config
+    x, betas = _init_batch(), torch.randn(2, 10)
+    assert torch.equal(saved.net(*x, betas), net(*x, betas))
+
+
+def test_segment_betas_recover_the_shape_each_template_was_made_with(open_hand):
+    import pandas as pd
+
+    from model.dataset import segment_betas
+
+    hand = HandModel(open_hand)
+    rng = np.random.default_rng(4)
+    truth = rng.normal(0, 1.5, (3, hand.num_betas))
+    dirs = hand.shapedirs.double().numpy()
+    templates = [(hand.v_template.double().numpy() + dirs @ b).reshape(-1) for b in truth]
+    seqs = pd.DataFrame({"hand_template": [templates[0], templates[1], templates[0], templates[2]]})
+    got = segment_betas(hand, seqs)
+    assert got.shape == (4, hand.num_betas) and got.dtype == np.float32
+    np.testing.assert_allclose(got, truth[[0, 1, 0, 2]], atol=1e-3)

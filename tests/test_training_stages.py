@@ -384,3 +384,33 @@ def test_kfold_groups_partition_the_objects():
     assert groups == kfold_groups(list(reversed(objects)), 3, seed=0)
     with pytest.raises(ValueError, match="exceeds"):
         kfold_groups(objects[:2], 3, seed=0)
+
+
+def test_a_shape_reading_initializer_trains_and_is_fed_each_segment_s_beta(tmp_path, tiny_caches, open_hand_path,
+                                                                           monkeypatch):
+    from model.fit_mano import template_betas
+    from pipeline.hand.layer import load_hand_model
+
+    _project(tmp_path, tiny_caches, open_hand_path, train_init={"shape_input": True},
+             init_joints={"train_mode": "none"})
+    monkeypatch.chdir(tmp_path)
+    _run("train_init")
+    _run("init_joints")
+    model = load_model(tmp_path / "models/init.pt").net
+    hand = load_hand_model(tmp_path / "data/hand/open_hand_right.pkl")
+    assert model.shape_dim == hand.num_betas and model.config["shape_dropout"] == 0.5
+    ds = WindowDataset(tmp_path / "data/frames", tmp_path / "data/cube", ("train", "val"),
+                       cube_points=TINY_TRAIN["cube_points"], hand=hand)
+    blind = WindowDataset(tmp_path / "data/frames", tmp_path / "data/cube", ("train", "val"),
+                          cube_points=TINY_TRAIN["cube_points"])
+    first = ds.sequences.iloc[0]
+    np.testing.assert_allclose(ds.betas[0], template_betas(hand, first["hand_template"]), atol=1e-5)
+    assert np.abs(ds.betas).max() > 0.1        # the tiny data's subjects have shapes of their own
+    stored = _stored_joints(tmp_path / "data/init_joints", tmp_path / "data/frames")
+    for i, name in enumerate(ds.sequences["sequence"]):
+        np.testing.assert_array_equal(stored[name], predict_segment(model, ds, i))
+    name = ds.sequences["sequence"][0]
+    assert np.abs(stored[name] - predict_segment(model, blind, 0)).max() > 1e-7   # the beta reached the network
+    params = dataclass_params(InitTrainParams, {**TINY_TRAIN, "shape_input": True}, "train_init")
+    with pytest.raises(ValueError, match="needs the hand model"):
+        train_init_net(tmp_path / "data/frames", tmp_path / "data/cube", params, tmp_path / "again", progress=False)
