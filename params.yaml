@@ -54,6 +54,7 @@ raw_mocap:
   grid_pitch: 0.003       # signed-distance grid (m) used while synthesizing
   retries: 2              # a sequence whose grasp search failed tries again with this many other seeds
   grasp_type_weights: [1.0, 1.0, 1.0, 1.0]  # odds of the grasp types power, precision, tripod, lateral
+  pinch_free_curl: null    # [lo, hi]: in tip pinches ring and pinky close to this share of their limits (null: fully)
 
 static_grasps:
   seed: 0

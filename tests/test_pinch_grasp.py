@@ -97,3 +97,41 @@ def test_non_watertight_sign_matches_the_inside_test_near_sharp_edges():
     d = field.signed_distance(pts[keep])
     np.testing.assert_array_equal(d < 0, wedge.contains(pts[keep]))
     np.testing.assert_allclose(np.abs(d), dist[keep], atol=1e-5)
+
+
+def test_pinch_free_curl_leaves_ring_and_pinky_curled_and_changes_nothing_else(open_hand):
+    """The same draws place the same pinch; only the ring's and pinky's closing target changes:
+    index, middle and thumb end where they did, ring and pinky at most as curled, on a small cube."""
+    from pipeline.hand.kinematic_tree import FINGER_CHAINS
+
+    mesh = _on_table((0.04, 0.04, 0.04))
+    points, faces = trimesh.sample.sample_surface_even(mesh, 6000, seed=0)
+    normals = mesh.face_normals[faces]
+    field = ObjectField(mesh, grid_pitch=0.003)
+    model = HandModel(open_hand, dtype=torch.float32)
+    grasps = {}
+    for curl in (None, (0.3, 0.3)):
+        synth = GraspSynthesizer(model, np.zeros(10), GraspSettings(attempts=40, pinch_free_curl=curl))
+        grasps[curl] = synth.synthesize(field, points, normals, np.random.default_rng(2), grasp_type="pinch",
+                                        floor_z=TABLE)
+    before, after = grasps[None], grasps[(0.3, 0.3)]
+    assert before is not None and after is not None
+    np.testing.assert_array_equal(before["transl"], after["transl"])
+
+    def flexion(grasp, finger):
+        pose = grasp["hand_pose"].reshape(15, 3)
+        return np.linalg.norm(pose[[j - 1 for j in FINGER_CHAINS[finger][:3]]], axis=1)
+
+    for finger in ("thumb", "index", "middle"):
+        np.testing.assert_allclose(flexion(after, finger), flexion(before, finger), atol=1e-9)
+    loose = sum(flexion(after, f).sum() for f in ("ring", "pinky"))
+    assert loose < sum(flexion(before, f).sum() for f in ("ring", "pinky")) - 0.3
+    # each ring / pinky joint ends between its open pre-shape and 0.3 of its flexion limit (its
+    # rotation angle holds the MCP's few-degree spread too: 0.02 rad of slack)
+    limits = np.deg2rad([90.0, 110.0, 80.0])
+    for finger in ("ring", "pinky"):
+        start = np.linalg.norm(after["open_pose"].reshape(15, 3)[[j - 1 for j in FINGER_CHAINS[finger][:3]]], axis=1)
+        assert (flexion(after, finger) <= np.maximum(start, 0.3 * limits) + 0.02).all()
+    for bad in ((0.5, 0.2), (-0.1, 0.5), (0.2, 1.2), (0.3,)):
+        with pytest.raises(ValueError, match="pinch_free_curl"):
+            GraspSettings(pinch_free_curl=bad)

@@ -44,7 +44,10 @@ class GraspSettings:
     placed this near); max_penetration_mm: deepest allowed vertex;
     steps: closing increments per stage; attempts: tries per requested grasp;
     type_weights: the relative odds of each of :data:`GRASP_TYPES` (power, precision, tripod,
-    lateral) when no type is asked for (equal: each drawn uniformly, as always)."""
+    lateral) when no type is asked for (equal: each drawn uniformly, as always);
+    pinch_free_curl: (lo, hi) -- in a tip pinch the ring and pinky close toward a share of
+    their flexion limits drawn from [lo, hi] per finger (still stopped by contact), as people
+    leave them loosely curled; None: they close toward their limits (as always)."""
 
     contact_mm: float = 3.0
     touch_mm: float = 0.8
@@ -53,8 +56,12 @@ class GraspSettings:
     steps: int = 24
     attempts: int = 80
     type_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    pinch_free_curl: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        c = self.pinch_free_curl
+        if c is not None and (len(c) != 2 or not 0.0 <= c[0] <= c[1] <= 1.0):
+            raise ValueError(f"pinch_free_curl must be null or [lo, hi] with 0 <= lo <= hi <= 1; got {list(c)}")
         w = np.asarray(self.type_weights, np.float64)
         if w.shape != (len(GRASP_TYPES),) or not np.all(np.isfinite(w)) or (w < 0).any() or w.sum() <= 0:
             raise ValueError(f"type_weights must be {len(GRASP_TYPES)} non-negative odds ({', '.join(GRASP_TYPES)}), "
@@ -257,12 +264,15 @@ class GraspSynthesizer:
         verts, _ = self._forward(orients[chosen][None], open_poses[c][None], transl[None])
         if self._clearance(field, verts[0], floor_z).min() < -0.0005:
             return None
-        # the fingers close toward their flexion limits onto the far side; the thumb stays
+        # the fingers close toward their flexion limits onto the far side (ring and pinky
+        # toward a drawn share of them with pinch_free_curl); the thumb stays
         state = np.r_[flex[c], opposition[c]]
         target = state.copy()
         limits = np.deg2rad(_LIMITS_DEG["finger"])
+        curl = self.settings.pinch_free_curl
         for dig in ("index", "middle", "ring", "pinky"):
-            target[[j - 1 for j in FINGER_CHAINS[dig][:3]]] = limits
+            share = 1.0 if curl is None or dig in ("index", "middle") else rng.uniform(*curl)
+            target[[j - 1 for j in FINGER_CHAINS[dig][:3]]] = limits * share
         return self._finish(field, orients[chosen], transl, flex[c], spread[c], float(opposition[c]),
                             float(opposition[c]), DIGITS, rng, floor_z, open_poses[c], "pinch",
                             (a + b) / 2, -big_e3[chosen], target, self.settings.pinch_touch_mm)

@@ -48,9 +48,15 @@ class MocapParams:
     grid_pitch: float = 0.003
     retries: int = 2   # a sequence whose grasp search failed tries again with this many other seeds
     grasp_type_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)   # odds of power, precision, tripod, lateral
+    pinch_free_curl: tuple[float, float] | None = None   # tip pinches: ring / pinky close to this share of their limits
 
     def __post_init__(self) -> None:
-        GraspSettings(type_weights=tuple(self.grasp_type_weights))   # refuses bad odds before any work starts
+        self.grasp_settings()   # refuses bad odds or curls before any work starts
+
+    def grasp_settings(self) -> GraspSettings:
+        """The grasp synthesizer's settings these params ask for."""
+        curl = None if self.pinch_free_curl is None else tuple(float(c) for c in self.pinch_free_curl)
+        return GraspSettings(type_weights=tuple(self.grasp_type_weights), pinch_free_curl=curl)
 
 
 @dataclass(frozen=True)
@@ -129,7 +135,7 @@ def _run_object(ctx: _WorkerContext, job: tuple[str, list[SequenceSpec]]) -> lis
         # an object that defeated two sequences in a row gets a small budget (fail fast);
         # deterministic, since one object's sequences always run in order in one process
         hard = failures >= 2
-        settings = GraspSettings(type_weights=tuple(ctx.params.grasp_type_weights))
+        settings = ctx.params.grasp_settings()
         synth = GraspSynthesizer(right_model, subject.betas, replace(settings, attempts=15) if hard else settings)
         right, left = HandPoser(right_model, subject.betas), HandPoser(left_model, subject.betas)
         seq = None
