@@ -356,3 +356,22 @@ def test_segment_betas_recover_the_shape_each_template_was_made_with(open_hand):
     got = segment_betas(hand, seqs)
     assert got.shape == (4, hand.num_betas) and got.dtype == np.float32
     np.testing.assert_allclose(got, truth[[0, 1, 0, 2]], atol=1e-3)
+
+
+def test_run_init_net_feeds_the_shape_to_a_shape_reading_initializer_in_every_chunk():
+    from model.network_runners import run_init_net
+
+    torch.manual_seed(1)
+    net = JointInitNet(**init_net_profile("default"), shape_dim=10).eval()
+    traj, cube, valid = (v[0].numpy() for v in _init_batch(1, 7, seed=2))
+    betas = np.linspace(-2.0, 2.0, 10)
+    with torch.no_grad():
+        direct = net(*(torch.as_tensor(v)[None] for v in (traj, cube, valid)),
+                     torch.as_tensor(betas, dtype=torch.float32)[None])[0].numpy()
+    np.testing.assert_allclose(run_init_net(net, traj, cube, valid, chunk_frames=3, betas=betas), direct, atol=1e-6)
+    assert np.abs(run_init_net(net, traj, cube, valid, betas=None) - direct).max() > 1e-4
+    with pytest.raises(ValueError, match="reads 10"):
+        run_init_net(net, traj, cube, valid, betas=np.zeros(9))
+    blind = JointInitNet(**init_net_profile("default")).eval()
+    np.testing.assert_array_equal(run_init_net(blind, traj, cube, valid, betas=betas),
+                                  run_init_net(blind, traj, cube, valid))
