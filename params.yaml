@@ -127,7 +127,7 @@ train_init:
   cache_segments: 1024     # segments kept in memory, their cube points built (~0.4 MB each here; all of
                            # the default data's 556: reading them again each epoch took 13 of 33 s)
   device: auto             # auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
-  shape_input: false       # the network reads each sequence's subject shape (MANO beta; zeros when unknown)
+  shape_input: true        # the network reads each sequence's subject shape (MANO beta; zeros when unknown)
   shape_dropout: 0.5       # shape_input: share of training sequences fed zeros instead, to learn the unknown shape
 
 init_joints:
