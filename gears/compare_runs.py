@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from model.scoring import paired_bootstrap
+from pipeline.errors import exit_process
 
 SYNTHETIC = ("full", "init_only", "baseline", "toch", "manipnet", "grip")
 REAL = ("full", "init_only", "baseline", "real_mean", "toch", "manipnet", "grip")
@@ -95,4 +96,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_process(main())

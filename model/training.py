@@ -56,7 +56,7 @@ class InitTrainParams:
     cache_segments: int = 1024
     device: str = "auto"
     select_best: bool = False    # keep the lowest-val-loss weights instead of the last
-    shape_input: bool = False
+    shape_input: bool = True
     shape_dropout: float = 0.5
 
     def __post_init__(self) -> None:

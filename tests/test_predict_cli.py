@@ -59,9 +59,9 @@ def fed(monkeypatch):
     shapes = {"cube": set(), "sphere": set()}
     init_forward, disp_forward = JointInitNet.forward, JointDisplacementNet.forward
 
-    def init_spy(self, traj, cube, cube_valid):
+    def init_spy(self, traj, cube, cube_valid, betas=None):
         shapes["cube"].add(tuple(cube.shape[2:]))
-        return init_forward(self, traj, cube, cube_valid)
+        return init_forward(self, traj, cube, cube_valid, betas)
 
     def disp_spy(self, init_joints, sphere, sphere_mask):
         shapes["sphere"].add(tuple(sphere.shape[2:]))

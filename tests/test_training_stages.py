@@ -118,9 +118,17 @@ def trained(tmp_path_factory, tiny_caches, open_hand_path):
     return root
 
 
+def _hand(root):
+    from pipeline.hand.layer import load_hand_model
+    return load_hand_model(root / "data/hand/open_hand_right.pkl")
+
+
 def _plain_predictions(root):
+    """The initializer's joints of every train and val segment, fed each segment's shape
+    when it reads one (as the init_joints stage feeds it)."""
     model = load_model(root / "models/init.pt").net
-    ds = WindowDataset(root / "data/frames", root / "data/cube", ("train", "val"), cube_points=TINY_TRAIN["cube_points"])
+    ds = WindowDataset(root / "data/frames", root / "data/cube", ("train", "val"), cube_points=TINY_TRAIN["cube_points"],
+                       hand=_hand(root) if model.shape_dim else None)
     return ds, {s: predict_segment(model, ds, i, 512) for i, s in enumerate(ds.sequences["sequence"])}
 
 
@@ -286,7 +294,7 @@ def test_train_modes_none_and_kfold(mode, tmp_path, tiny_caches, open_hand_path,
     for f, group in enumerate(groups):
         rest = tuple(o for o in objects if o not in group)
         model = train_init_net(tmp_path / "data/frames", tmp_path / "data/cube", params, tmp_path / f"again{f}",
-                               objects=rest, progress=False).model
+                               objects=rest, progress=False, hand=_hand(tmp_path)).model
         for i in train_rows:
             name = ds.sequences["sequence"][i]
             if ds.sequences["object"][i] in group:
