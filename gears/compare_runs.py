@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from model.scoring import paired_bootstrap
+from model.scoring import paired_bootstrap, pooled_bootstrap
 from pipeline.errors import exit_process
 
 SYNTHETIC = ("full", "init_only", "baseline", "toch", "manipnet", "grip")
@@ -41,13 +41,9 @@ def paired_pooled(a: tuple[pd.Series, pd.Series], b: tuple[pd.Series, pd.Series]
     names = a[0].index.intersection(b[0].index)
     if not len(names):
         raise ValueError("no take in common")
-    na, da, nb, db = (s.loc[names].to_numpy(np.float64) for s in (*a, *b))
-    draws = np.random.default_rng(seed).integers(0, len(names), (rounds, len(names)))
-    op = np.divide if ratio else np.subtract
-    point = float(op(na.sum() / da.sum(), nb.sum() / db.sum()))
-    boot = op(na[draws].sum(1) / da[draws].sum(1), nb[draws].sum(1) / db[draws].sum(1))
-    lo, hi = np.percentile(boot, [2.5, 97.5])
-    return point, float(lo), float(hi)
+    sums = np.stack([a[0].loc[names].to_numpy(np.float64), b[0].loc[names].to_numpy(np.float64)])
+    counts = np.stack([a[1].loc[names].to_numpy(np.float64), b[1].loc[names].to_numpy(np.float64)])
+    return pooled_bootstrap(sums, counts, ratio=ratio, rounds=rounds, seed=seed)
 
 
 def report(base: Path, other: Path, split: str) -> list[str]:

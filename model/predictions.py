@@ -37,6 +37,7 @@ from tqdm import tqdm
 
 from model.fit_mano import ObjectTrack, template_betas
 from model.baseline import mean_pose_parameters
+from model.dataset import segment_betas
 from model.inference_params import FitParams
 from model.model_inputs import ModelSettingsError, check_cube_cache, file_sha256
 from model.predictor import GearsPredictor, fit_hand
@@ -146,9 +147,10 @@ def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: s
     if seqs.empty:
         raise CacheError(f"{frames_dir}: no segments in split {split!r}")
     samples = read_object_samples(cube_dir / "objects.parquet")
+    shapes = segment_betas(predictor.hand, seqs) if given_shape else None   # once per distinct template
     views: dict[tuple[str, bool], ObjectPoints] = {}
     tables, stats = [], []
-    for _, seq in tqdm(list(seqs.iterrows()), desc=f"predict {split}", unit="segment"):
+    for i, seq in tqdm(list(seqs.iterrows()), desc=f"predict {split}", unit="segment"):
         obj_name, mirrored = str(seq["object"]), bool(seq["mirrored"])
         if obj_name not in samples:
             raise CacheError(f"{cube_dir / 'objects.parquet'}: no sample of object {obj_name!r} (rerun the cube stage)")
@@ -156,9 +158,8 @@ def predict_split(predictor: GearsPredictor, frames_dir: str | Path, cube_dir: s
             base = ObjectPoints(*samples[obj_name])
             views[(obj_name, mirrored)] = base.mirrored() if mirrored else base
         seg = read_segment(frames_dir, seq, cube_dir, samples[obj_name], cube_points)
-        shape = template_betas(predictor.hand, seq["hand_template"]) if given_shape else None
         joints = predictor.network_joints(views[(obj_name, mirrored)], seg.scene, seg.traj, seg.name,
-                                          cube=(seg.cube, seg.cube_valid), betas=shape)
+                                          cube=(seg.cube, seg.cube_valid), betas=None if shapes is None else shapes[i])
         row = {"sequence": seg.name, "object": obj_name, "frames": len(seg.traj)}
         for variant, local in (("full", joints.full), ("init_only", joints.init)):
             tables.append(variant_rows(variant, seg.name, {"joints": wrist_to_world(local, seg.scene.wrist_pos, seg.scene.wrist_rot)}))

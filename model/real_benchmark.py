@@ -29,7 +29,7 @@ import torch
 
 from model.fit_mano import template_betas
 from model.predictions import (read_segment, read_variant_table, split_sequences, variant_rows)
-from model.scoring import METRIC_KEYS, segment_sums
+from model.scoring import METRIC_KEYS, pooled_bootstrap, segment_sums
 from pipeline.data.feature_cache import CacheError, column_array, read_row_group, read_sequences, write_row_groups
 from pipeline.geometry.object_frame import wrist_to_world
 from pipeline.hand.layer import HandModel
@@ -124,8 +124,5 @@ def ratio_bootstrap(scores: pd.DataFrame, variant: str, reference: str, metric: 
         return {"ratio": None, "ci95": [None, None]}
     sums = np.array([[side[n][metric][0] for n in names] for side in (a, b)])
     counts = np.array([[side[n][metric][1] for n in names] for side in (a, b)], np.float64)
-    ratio = (sums[0].sum() / counts[0].sum()) / (sums[1].sum() / counts[1].sum())
-    draws = np.random.default_rng(seed).integers(0, len(names), (rounds, len(names)))
-    boot = (sums[0][draws].sum(1) / counts[0][draws].sum(1)) / (sums[1][draws].sum(1) / counts[1][draws].sum(1))
-    lo, hi = np.percentile(boot, [2.5, 97.5])
-    return {"ratio": round(float(ratio), 4), "ci95": [round(float(lo), 4), round(float(hi), 4)]}
+    ratio, lo, hi = pooled_bootstrap(sums, counts, ratio=True, rounds=rounds, seed=seed)
+    return {"ratio": round(ratio, 4), "ci95": [round(lo, 4), round(hi, 4)]}

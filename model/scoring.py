@@ -133,6 +133,20 @@ def segment_sums(scores: pd.DataFrame, variant: str) -> dict[str, dict[str, list
     return out
 
 
+def pooled_bootstrap(sums: np.ndarray, counts: np.ndarray, ratio: bool = False, rounds: int = 2000,
+                     seed: int = 0) -> tuple[float, float, float]:
+    """Pooled value (sum over count) of side 0 minus (``ratio``: over) that of side 1, with a
+    95 % interval from a paired bootstrap over the N units (``rounds`` resamples with
+    replacement, both sides on the same draw; seeded). sums, counts (2,N) -> (point, lo, hi)."""
+    sums, counts = np.asarray(sums, np.float64), np.asarray(counts, np.float64)
+    op = np.divide if ratio else np.subtract
+    point = op(sums[0].sum() / counts[0].sum(), sums[1].sum() / counts[1].sum())
+    draws = np.random.default_rng(seed).integers(0, sums.shape[1], (rounds, sums.shape[1]))
+    boot = op(sums[0][draws].sum(1) / counts[0][draws].sum(1), sums[1][draws].sum(1) / counts[1][draws].sum(1))
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return float(point), float(lo), float(hi)
+
+
 def paired_bootstrap(a: dict[str, dict[str, list[float]]], b: dict[str, dict[str, list[float]]],
                      rounds: int = 2000, seed: int = 0) -> dict:
     """Pooled metric of ``a`` minus that of ``b`` (each :func:`segment_sums`) over their common

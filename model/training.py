@@ -129,8 +129,6 @@ def init_net_for(params: InitTrainParams, hand=None) -> JointInitNet:
     space of ``hand`` (the hand model; required then)."""
     if not params.shape_input:
         return JointInitNet(**init_net_profile(params.profile))
-    if hand is None:
-        raise ValueError("train_init.shape_input needs the hand model (its shape space)")
     return JointInitNet(**init_net_profile(params.profile), shape_dim=hand.num_betas,
                         shape_dropout=params.shape_dropout)
 
@@ -142,6 +140,8 @@ def train_init_net(frames_dir: str | Path, cube_dir: str | Path, params: InitTra
     validating on the val split; checkpoints in ``run_dir``, DVCLive in ``live_dir``;
     ``hand``: the hand model, whose shape space gives the segments' betas (needed with
     ``params.shape_input``)."""
+    if params.shape_input and hand is None:   # refused before any data is read
+        raise ValueError("train_init.shape_input needs the hand model (its shape space)")
     if params.threads:
         torch.set_num_threads(params.threads)
     shape_hand = hand if params.shape_input else None
