@@ -129,6 +129,7 @@ train_init:
   device: auto             # auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
   shape_input: true        # the network reads each sequence's subject shape (MANO beta; zeros when unknown)
   shape_dropout: 0.5       # shape_input: share of training sequences fed zeros instead, to learn the unknown shape
+  real_repeat: 1           # each training window of a real capture (frames.real_roots) drawn this many times an epoch
 
 init_joints:
   train_mode: kfold        # none | noise | kfold: how the train split's joints are made test-like (chosen on val; docs/design.md)
@@ -161,6 +162,7 @@ train_disp:
   cache_segments: 1024     # segments kept in memory, their sphere points built (~3.3 MB each at k = 64:
                            # 1.8 GB for all 556; fewer than the segments builds each one again per window)
   device: auto             # auto (cuda when torch sees a GPU, else cpu) | cpu | cuda
+  real_repeat: 1           # as train_init.real_repeat
 
 # Inference on the held-out splits (stages predict -> fit_mano -> evaluate; also `gears predict`).
 # The frame rate and sensor settings come from the model files (models/*.pt record what they were

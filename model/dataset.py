@@ -59,7 +59,10 @@ class WindowDataset(Dataset):
     for each of its windows);
     objects: keep only the segments of these objects (None: all); with_cube: False leaves
     the cube out of the items (the displacement network does not read it); hand: the hand
-    model whose shape space gives each segment's ``betas`` (None: items carry no shape).
+    model whose shape space gives each segment's ``betas`` (None: items carry no shape);
+    real_repeat: each window of a segment of origin ``real`` (a real capture) is listed this
+    many times, so an epoch draws the real windows that much more often (1: once, as every
+    other window).
 
     ``segment_item(i, start, length)`` reads frames of one whole segment (row ``i`` of
     ``sequences``) in the same item layout, for per-segment inference.
@@ -69,7 +72,9 @@ class WindowDataset(Dataset):
                  window: int = 30, stride: int = 15, include_synthetic: bool = True,
                  cube_points: int | None = None, sphere_dir: str | Path | None = None, sphere_k: int | None = None,
                  cache_size: int = 8, objects: tuple[str, ...] | None = None, with_cube: bool = True,
-                 hand=None) -> None:
+                 hand=None, real_repeat: int = 1) -> None:
+        if real_repeat < 1:
+            raise ValueError(f"real_repeat must be >= 1, got {real_repeat}")
         self.frames_dir, self.cube_dir = Path(frames_dir), Path(cube_dir)
         self.sphere_dir = None if sphere_dir is None else Path(sphere_dir)
         self.window, self.cube_points, self.cache_size = window, cube_points, cache_size
@@ -92,8 +97,11 @@ class WindowDataset(Dataset):
             self.sphere_k = int(sphere_k or sphere_params["k"])
         samples = read_object_samples(self.cube_dir / "objects.parquet")
         self._samples = {k: (p.astype(np.float32), n.astype(np.float32)) for k, (p, n) in samples.items()}
-        self.windows = np.array([(i, s) for i, n in enumerate(self.sequences["frames"])
-                                 for s in window_starts(int(n), window, stride)], dtype=np.int64).reshape(-1, 2)
+        origins = self.sequences["origin"] if "origin" in self.sequences else [None] * len(self.sequences)
+        repeats = [real_repeat if o == "real" else 1 for o in origins]
+        self.windows = np.array([(i, s) for i, (n, k) in enumerate(zip(self.sequences["frames"], repeats))
+                                 for _ in range(k) for s in window_starts(int(n), window, stride)],
+                                dtype=np.int64).reshape(-1, 2)
         self._cache: OrderedDict = OrderedDict()
         self.betas = None if hand is None else segment_betas(hand, self.sequences)
 

@@ -35,6 +35,7 @@ from typing import Callable
 
 import numpy as np
 import torch
+import torch._dynamo  # noqa: F401  (see below)
 import trimesh
 
 from pipeline.errors import UserError
@@ -49,6 +50,11 @@ from pipeline.hand.kinematic_tree import NUM_JOINTS, PARENTS_16
 from pipeline.hand.layer import HandModel
 from pipeline.hand.lbs import blend_shapes, forward_kinematics, pose_offsets, skin
 
+# torch's optimizers import torch._dynamo when the first one is built (1.5 s with its bytecode,
+# 5 s without). Imported with this module, it is compiled by the set-up (gears.bytecode) and
+# loaded once by a stage's fork server, whose pool workers (fits, scoring, the baselines' runs:
+# their job modules import this one) inherit it instead of paying it each
+# (docs/experiments.md, 12-22 "The fits' workers").
 PALM_JOINTS = (1, 4, 7, 10)  # finger bases: moved by the root rotation only
 GRID_PITCH = 0.002  # m: lattice of the object's signed distance for the penetration term
 REACH = 0.01        # m: vertices nearer the object than this in some frame enter the term

@@ -218,8 +218,14 @@ def map_segment_groups(job: Callable[[list[int]], list[tuple]], seqs: pd.DataFra
     """``job`` over the :func:`object_groups` of ``seqs`` (in ``workers`` processes with
     ``threads`` torch threads each, or on Ray: ``parallel``, see :func:`pipeline.parallel.map_jobs`) -> its
     per-segment results, tuples whose first item is the segment's row position, in segment
-    order (the same whatever the number of workers)."""
+    order (the same whatever the number of workers). The groups start largest first (frames):
+    the last to start is then a small one, so the workers finish together (on the real test
+    takes one object holds 40 % of the frames; started last, as the name order had it, it
+    kept one worker busy for a third of the stage alone)."""
     groups = object_groups(seqs)
+    if "frames" in seqs:
+        frames = seqs["frames"].to_numpy()
+        groups.sort(key=lambda g: -int(frames[g].sum()))   # stable: equal sizes keep their order
     done = map_jobs(job, groups, workers, desc, "segment", map(len, groups), torch_threads=threads, parallel=parallel)
     return sorted(done, key=lambda r: r[0])
 

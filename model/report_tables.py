@@ -147,9 +147,10 @@ def real_section(real_scores: dict, final_split: str = "test") -> list[str]:
     parts = ["## Real motion: GRAB captures of the held-out objects (the real benchmark)", "",
              "The real GRAB takes myosuite ships, retargeted to its MyoHand (`real_mocap` stage: forward kinematics, "
              "the project's hand fitted per take and contact-repaired), scored by `real_benchmark` with the networks and "
-             "fit above. Every method is given the wrist and the object, none the subject's shape; the truth row is the "
-             "repaired capture scored against itself (its own PD / IV; MPJPE 0 checks the scoring). Intervals: 95 % "
-             "paired bootstrap over segments.", ""]
+             "fit above. Every method is given the wrist, the object and the take's shape (held fixed in its MANO fit; "
+             "GEARS's initializer reads it, the mean pose is built with it); the truth row is the repaired capture "
+             "scored against itself (its own PD / IV; MPJPE 0 checks the scoring). Then GEARS and the mean pose once "
+             "more, not given the shape. Intervals: 95 % paired bootstrap over segments.", ""]
     conversion = real_scores.get("conversion")
     if conversion:
         parts += ["The real takes as converted (`real_mocap`; frame-weighted means, mm; the residual is to the "
@@ -164,16 +165,16 @@ def real_section(real_scores: dict, final_split: str = "test") -> list[str]:
     for split in [final_split] + [s for s in ("val", "test") if s != final_split]:
         if split not in real_scores:
             continue
-        s = real_scores[split]
+        plain = real_scores[split]
+        s = plain.get("with_shape", plain)
         parts += [f"### Real motion ({split}: {s['sequences']} segments, {s['frames']} frames; C-IoU over "
                   f"{s['ciou_frames']['count']} contact frames)", "", real_table(s), "", real_ratios(s), "",
                   f"Mean joint error per joint group ({split}, mm):", "", real_joints(s), ""]
-        if "with_shape" in s:
-            w = s["with_shape"]
-            parts += [f"#### Real motion ({split}), every method given the take's shape", "",
-                      "The same predictions, each fitted with the take's true shape held fixed (the mean pose built "
-                      "with it too); the networks themselves do not read the shape.", "", real_table(w), "",
-                      real_ratios(w), ""]
+        if s is not plain:
+            parts += [f"#### Real motion ({split}), not given the shape", "",
+                      "GEARS (its initializer given no shape) and the mean pose of the zero shape, each fitted with "
+                      "the shape free, as a user who does not know the subject's shape gets them.", "",
+                      real_table(plain), "", real_ratios(plain), ""]
     return parts
 
 

@@ -38,7 +38,9 @@ class InitTrainParams:
     segments each dataset keeps (see :class:`model.dataset.WindowDataset`); device: auto | cpu |
     cuda (:func:`model.device.resolve_device`); shape_input: the network reads each
     sequence's subject shape (MANO beta), dropped to zeros for a ``shape_dropout`` share of
-    the training sequences (see :class:`model.init_net.JointInitNet`)."""
+    the training sequences (see :class:`model.init_net.JointInitNet`); real_repeat: each
+    training window of a real capture (segments of origin ``real``) is drawn this many times
+    an epoch (:class:`model.dataset.WindowDataset`)."""
 
     profile: str = "default"
     epochs: int = 10
@@ -58,11 +60,14 @@ class InitTrainParams:
     select_best: bool = False    # keep the lowest-val-loss weights instead of the last
     shape_input: bool = True
     shape_dropout: float = 0.5
+    real_repeat: int = 1
 
     def __post_init__(self) -> None:
         check_device(self.device, "train_init")
         if not 0.0 <= self.shape_dropout <= 1.0:
             raise ValueError(f"train_init.shape_dropout must be in [0, 1], got {self.shape_dropout}")
+        if self.real_repeat < 1:
+            raise ValueError(f"train_init.real_repeat must be >= 1, got {self.real_repeat}")
 
 
 @dataclass(frozen=True)
@@ -70,7 +75,7 @@ class DispTrainParams:
     """params.yaml ``train_disp``; as :class:`InitTrainParams`, plus ``enabled`` (False: the
     "w/o displacement" ablation -- the model file holds a network whose output layer is
     zero, so its displacement is exactly 0) and ``use_attention`` (False: per-token MLP
-    layers, the "w/o attention" ablation)."""
+    layers, the "w/o attention" ablation) and ``real_repeat`` as the initializer's."""
 
     enabled: bool = True
     profile: str = "default"
@@ -91,9 +96,12 @@ class DispTrainParams:
     workers: int = 0
     cache_segments: int = 1024
     device: str = "auto"
+    real_repeat: int = 1
 
     def __post_init__(self) -> None:
         check_device(self.device, "train_disp")
+        if self.real_repeat < 1:
+            raise ValueError(f"train_disp.real_repeat must be >= 1, got {self.real_repeat}")
 
 
 def train_config(params: InitTrainParams | DispTrainParams) -> TrainConfig:
@@ -147,7 +155,7 @@ def train_init_net(frames_dir: str | Path, cube_dir: str | Path, params: InitTra
     shape_hand = hand if params.shape_input else None
     train_set = WindowDataset(frames_dir, cube_dir, ("train",), params.window, params.stride,
                               include_synthetic=params.use_synthetic, cube_points=params.cube_points, objects=objects,
-                              cache_size=params.cache_segments, hand=shape_hand)
+                              cache_size=params.cache_segments, hand=shape_hand, real_repeat=params.real_repeat)
     val_set = WindowDataset(frames_dir, cube_dir, ("val",), params.window, params.stride,
                             include_synthetic=False, cube_points=params.cube_points, cache_size=params.cache_segments,
                             hand=shape_hand)
@@ -157,6 +165,8 @@ def train_init_net(frames_dir: str | Path, cube_dir: str | Path, params: InitTra
     model = init_net_for(params, hand)
     start_at_mean_pose(model, mean_joints(train_set))
     tag = cache_fingerprint(frames_dir, cube_dir) + f"|objects={list(objects) if objects else None}"
+    if params.real_repeat != 1:
+        tag += f"|real_repeat={params.real_repeat}"
     return train(model, train_set, init_batch_loss, train_config(params), run_dir,
                  val_dataset=val_set if len(val_set) else None, live_dir=live_dir,
                  progress=progress, data_tag=tag)
@@ -218,7 +228,8 @@ def train_disp_net(frames_dir: str | Path, cube_dir: str | Path, sphere_dir: str
         torch.set_num_threads(params.threads)
     sets = [WindowDataset(frames_dir, cube_dir, (split,), params.window, params.stride,
                           include_synthetic=params.use_synthetic if split == "train" else False,
-                          sphere_dir=sphere_dir, with_cube=False, cache_size=params.cache_segments)
+                          sphere_dir=sphere_dir, with_cube=False, cache_size=params.cache_segments,
+                          real_repeat=params.real_repeat if split == "train" else 1)
             for split in ("train", "val")]
     if not len(sets[0]):
         raise ValueError(f"{frames_dir}: no training windows of {params.window} frames")
@@ -230,6 +241,8 @@ def train_disp_net(frames_dir: str | Path, cube_dir: str | Path, sphere_dir: str
     tag = cache_fingerprint(frames_dir, sphere_dir) + f"|loss={params.loss}"
     if params.surface_weight:
         tag += f"|surface={params.surface_weight}"
+    if params.real_repeat != 1:
+        tag += f"|real_repeat={params.real_repeat}"
     return train(model, sets[0], partial(disp_batch_loss, kind=params.loss, surface_weight=params.surface_weight),
                  train_config(params), run_dir,
                  val_dataset=sets[1] if len(sets[1]) else None, live_dir=live_dir,

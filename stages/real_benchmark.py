@@ -10,9 +10,12 @@ truth itself (``truth``) fitted and scored as the evaluate stage does
 (:mod:`model.real_benchmark`). Per split (``real_benchmark.splits``; val for choices, test
 reported): the :func:`model.scoring.summary` of every variant, GEARS's MPJPE over each
 reference's as a ratio with its paired bootstrap interval, and the error per joint and per
-phase (contact / free frames); ``with_shape``: the same with every method given the take's
-true shape (held fixed in the MANO fit, the mean pose built with it; an initializer that reads
-the shape is given it too). ``grasps``: the real takes' grasps against the synthetic
+phase (contact / free frames), with no method given the take's shape; ``with_shape``: the
+same with every method given the take's true shape (held fixed in the MANO fit, the mean pose
+built with it; an initializer that reads the shape is given it too). The shape-blind part
+scores GEARS, its initializer and the mean pose only: the baselines read no shape, so what
+the shape changes for them is their fit alone, and fitting them twice was most of the stage's
+time (docs/experiments.md, 12-22 "The real-motion stages' time"). ``grasps``: the real takes' grasps against the synthetic
 training data's, a distance per statistic (:mod:`model.grasp_statistics`), drawn in
 plots/real_benchmark/grasps.png. Work data goes to data/real_benchmark/, replaced whole.
 """
@@ -111,7 +114,7 @@ def _fit_and_score(hand, hand_data, frames_dir: Path, predictions: dict[str, Pat
                   parallel=parallel, variants=("full", "init_only") if gears else (variant,), given_shape=given_shape)
     fits.append(truth)
     variants = ("full", "init_only", "baseline", *(["real_mean"] if "real_mean" in predictions else []), "truth",
-                *cfg.methods)
+                *(m for m in cfg.methods if m in predictions))
     scores = score_split(hand_data, frames_dir, fits, split, cfg.iv_pitch, variants, workers=cfg.workers,
                          threads=cfg.threads, parallel=parallel)
     with atomic_path(out_dir / "scores.parquet") as tmp:
@@ -154,8 +157,8 @@ def run(params: dict, timings: dict) -> dict:
                                                         part / "predictions" / "real_mean.parquet",
                                                         predictor.sensors.hand_sha256)
             truth = truth_fits(hand, work / "frames", split, part / "truth.parquet")
-            out[split] = _fit_and_score(hand, hand_data, work / "frames", files, truth, mean_pose, part / "fits", split,
-                                        fit, cfg, parallel, given_shape=False)
+            out[split] = _fit_and_score(hand, hand_data, work / "frames", {GEARS: files[GEARS]}, truth, mean_pose,
+                                        part / "fits", split, fit, cfg, parallel, given_shape=False)
             shaped = dict(files)
             if predictor.init_net.shape_dim:   # GEARS reads the shape too: its networks run again, given it
                 shaped[GEARS] = part / "predictions" / "gears_with_shape.parquet"

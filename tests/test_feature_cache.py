@@ -4,9 +4,11 @@ compactness, and the windowed torch Dataset (coordinates rebuilt exactly, bounde
 from __future__ import annotations
 
 import hashlib
+import shutil
 import tracemalloc
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -156,3 +158,25 @@ def test_dataset_memory_does_not_grow_with_the_dataset(caches):
     assert n_all > 2 * n_one
     # a reader that kept what it read would hold every segment: here the peak is one segment's
     assert every < 1.5 * one
+
+
+def test_real_windows_are_listed_real_repeat_times_and_the_rest_once(caches, tmp_path):
+    out, table, _ = caches
+    frames = tmp_path / "frames"
+    shutil.copytree(out / "frames", frames)
+    seqs = pd.read_parquet(frames / "sequences.parquet")
+    train = seqs.index[seqs["split"] == "train"]
+    seqs.loc[train[1], "origin"] = "real"              # one train segment marked as a real capture
+    seqs.to_parquet(frames / "sequences.parquet", index=False)
+    once = WindowDataset(frames, out / "cube", ("train",), cache_size=1)
+    thrice = WindowDataset(frames, out / "cube", ("train",), cache_size=1, real_repeat=3)
+    plain = WindowDataset(out / "frames", out / "cube", ("train",), cache_size=1)
+    np.testing.assert_array_equal(once.windows, plain.windows)   # 1: the windows as before, in their order
+    real = int(np.flatnonzero(once.sequences["origin"] == "real")[0])
+    n_real = int((once.windows[:, 0] == real).sum())
+    assert n_real > 0
+    assert (thrice.windows[:, 0] == real).sum() == 3 * n_real
+    assert len(thrice) == len(once) + 2 * n_real
+    np.testing.assert_array_equal(thrice.windows[thrice.windows[:, 0] != real], once.windows[once.windows[:, 0] != real])
+    with pytest.raises(ValueError, match="real_repeat"):
+        WindowDataset(frames, out / "cube", ("train",), real_repeat=0)

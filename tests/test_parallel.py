@@ -79,3 +79,17 @@ def test_workers_run_parallel_torch_ops_after_the_caller_did():
         raise AssertionError("the pool's workers hung in a parallel torch op") from None
     assert proc.returncode == 0, err
     assert out.strip() == str([512.0 ** 3] * 2)
+
+
+def test_the_largest_groups_start_first_and_the_results_keep_segment_order():
+    """Object groups sorted by their frames (largest first, equal ones in first-seen order):
+    in-process, the job order is that order; the results are in segment order either way."""
+    seqs = pd.DataFrame({"object": ["a", "b", "c", "b", "d"], "mirrored": [False] * 5, "frames": [10, 30, 50, 30, 10]})
+    started = []
+
+    def record(rows):
+        started.append(list(rows))
+        return _positions(rows)
+
+    assert map_segment_groups(record, seqs, 1, "test") == [(i, f"row{i}") for i in range(5)]
+    assert started == [[1, 3], [2], [0], [4]]     # b (60 frames), c (50), then a and d (10 each) as first seen

@@ -88,9 +88,11 @@ def test_the_conversion_writes_every_take_with_its_report(project):
 def test_the_benchmark_scores_every_reference_and_the_truth_exactly(project):
     out = json.loads((project / "metrics" / "real_benchmark.json").read_text())
     for split in ("val", "test"):
-        res = out[split]
+        res = out[split]["with_shape"]
         for variant in ("full", "init_only", "baseline", "real_mean", "truth"):
             assert set(METRIC_KEYS) <= set(res[variant]), (split, variant)
+        plain = out[split]               # not given the shape: GEARS and the mean pose only
+        assert {"full", "init_only", "baseline", "truth"} <= set(plain) and "real_mean" not in plain
         assert res["truth"]["mpjpe_mm"] < 0.01 and res["truth"]["ciou_pct"] == 100.0   # the truth is what was written
         assert res["full"]["mpjpe_mm"] > 5.0               # the stand-in flat hand is not the people's grasp
         ratio = res["full_over"]["baseline"]
@@ -179,7 +181,10 @@ def test_the_report_shows_every_row_its_interval_and_the_ratios(project):
     out = json.loads((project / "metrics" / "real_benchmark.json").read_text())
     text = "\n".join(real_section(out))
     assert text.index("### Real motion (test") < text.index("### Real motion (val")
-    assert "#### Real motion (test), every method given the take's shape" in text
+    # the shape given first (every method), then GEARS and the mean pose without it
+    assert text.index("### Real motion (test") < text.index("#### Real motion (test), not given the shape")
+    for part in (out["test"]["with_shape"], out["test"]):
+        assert f"| {part['full']['mpjpe_mm']:.2f} |" in text
     conv = out["conversion"]
     assert set(conv) == {"val", "test", "train", "all"} and conv["all"]["takes"] == 3
     assert f"| all | 3 | {conv['all']['frames']} |" in text
