@@ -686,6 +686,7 @@ stages:
     - sensor.sphere
     - train_init.cube_points
     - predict
+    - evaluate.given_shape
     outs:
     - data/predictions
     metrics:
@@ -754,6 +755,7 @@ stages:
     - parallel
     - hand.model_path
     - fit_mano
+    - evaluate.given_shape
     outs:
     - data/fits
     metrics:
@@ -1075,6 +1077,7 @@ stages:
       params:
       - parallel
       - hand.model_path
+      - evaluate.given_shape
       - fit_mano
       outs:
       - data/baseline_fits/${item}

@@ -197,6 +197,9 @@ evaluate:
   methods: [toch, manipnet, grip]  # the Table 1 baselines scored beside GEARS (data/baseline_fits/<method>)
   workers: 2                # processes (one object's segments each)
   threads: 1
+  given_shape: true         # every method given each segment's true shape, as GRAB gives each subject's: GEARS's
+                            # initializer reads it, every MANO fit holds it, the mean pose is built with it
+                            # (read by predict, fit_mano and fit_baseline too)
 
 render:
   # pictures of the fitted hands (plots/predict/{split}/); nothing in them is scored

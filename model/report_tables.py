@@ -191,7 +191,10 @@ def report(scores: dict, settings: dict[str, dict], final_split: str = "test", r
              "Written by the `tables` stage from `metrics/eval.json` (`dvc repro`). The commit behind these numbers "
              "is the one whose `dvc.lock` records this file's md5 (`git log -- dvc.lock`). Ours: the default synthetic "
              "GRAB-format data, unseen objects; the paper: real GRAB test. Compare orderings, not absolute numbers. "
-             "Intervals: 95 % paired bootstrap over segments (2000 resamples).", ""]
+             "Intervals: 95 % paired bootstrap over segments (2000 resamples)."
+             + (" Every method is given each segment's true shape (GEARS's initializer reads it, every MANO fit "
+                "holds it, the mean pose is built with it)." if any(isinstance(s, dict) and s.get("given_shape")
+                                                                    for s in scores.values()) else ""), ""]
     for split in [final_split] + [s for s in sorted(scores) if s != final_split]:
         if split not in scores:
             continue

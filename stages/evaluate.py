@@ -45,13 +45,16 @@ class EvaluateParams:
     """params.yaml ``evaluate``: splits scored (each needs data/fits/{split}.parquet),
     iv_pitch (m), methods (the Table 1 baselines scored beside GEARS, each from
     data/baseline_fits/<method>), workers (processes, one object's segments each), threads
-    (torch, per process)."""
+    (torch, per process), given_shape (every method given each segment's true shape: read by
+    the predict, fit_mano and fit_baseline stages, :func:`pipeline.params.benchmark_given_shape`;
+    recorded here in each split's scores)."""
 
     splits: tuple[str, ...] = ("val", "test")
     iv_pitch: float = 0.005
     methods: tuple[str, ...] = METHODS
     workers: int = 2
     threads: int = 1
+    given_shape: bool = True
 
 
 def run(params: dict, timings: dict) -> dict:
@@ -72,7 +75,7 @@ def run(params: dict, timings: dict) -> dict:
         scores = score_split(hand_data, FRAMES_DIR, [fits] + [BASELINE_FITS / m / f"{split}.parquet" for m in cfg.methods],
                              split, cfg.iv_pitch, VARIANTS + cfg.methods, workers=cfg.workers, threads=cfg.threads,
                              parallel=parallel)
-        out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch}
+        out[split] = {**summary(scores), "iv_pitch_m": cfg.iv_pitch, "given_shape": cfg.given_shape}
         segments[split] = {v: segment_sums(scores, v) for v in dict.fromkeys(scores["variant"])}
         timings[split] = round(time.perf_counter() - t0, 1)
     atomic_write_text(SEGMENT_SCORES, json.dumps(segments, sort_keys=True) + "\n")

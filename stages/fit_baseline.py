@@ -2,7 +2,8 @@
 
 The same fit as GEARS's (stage ``fit_mano``, params ``fit_mano``: one shape and per-frame
 poses, the hand kept out of the object) of the joints in data/baseline_predictions/METHOD,
-for every split there. Writes ``{split}.parquet`` (the layout of data/fits, variant =
+for every split there; with ``evaluate.given_shape`` every fit holds the segment's true shape,
+as GEARS's does. Writes ``{split}.parquet`` (the layout of data/fits, variant =
 METHOD) and metrics/fit_baseline/METHOD.json (the fit's joint error per split).
 """
 
@@ -21,7 +22,7 @@ from pipeline.data.feature_cache import CacheError
 from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
-from pipeline.params import hand_model_path
+from pipeline.params import benchmark_given_shape, hand_model_path
 from model.baselines.common import METHODS
 from stages.foreach import run_stage
 
@@ -46,7 +47,8 @@ def run(params: dict, timings: dict, method: str) -> dict:
         for split in splits:
             t0 = time.perf_counter()
             stats = fit_split(hand, FRAMES_DIR, pred_dir / f"{split}.parquet", split, None, tmp / f"{split}.parquet",
-                              fit, workers=fit.workers, parallel=parallel, variants=(method,))
+                              fit, workers=fit.workers, parallel=parallel, variants=(method,),
+                              given_shape=benchmark_given_shape(params))
             summary[split] = round(float((stats["fit_error_mm"] * stats["frames"]).sum() / stats["frames"].sum()), 3)
             timings[split] = round(time.perf_counter() - t0, 1)
     return {"fit_error_mm": summary}

@@ -3,8 +3,9 @@
 For every split of data/predictions: one shape and per-frame poses fitted to the ``full`` and
 ``init_only`` joints (params ``fit_mano``; the hand kept out of the segment's object by the
 penetration term), and the trivial ``baseline`` (the mean training
-``hand_pose`` of data/frames, zero shape, placed at the given wrist with the given global
-orientation). The hand (hand.model_path) must be the one the networks were trained with (the
+``hand_pose`` of data/frames, placed at the given wrist with the given global orientation).
+With ``evaluate.given_shape`` every fit holds the segment's true shape and the baseline is
+built with it (otherwise each fit fits one shape and the baseline has the zero shape). The hand (hand.model_path) must be the one the networks were trained with (the
 predictions record its sha256). Writes ``data/fits/{split}.parquet`` (MANO params + fitted joints; vertices are
 rebuilt from the params, see :mod:`model.predictions`) and metrics/fit_mano.json.
 """
@@ -24,7 +25,7 @@ from pipeline.data.feature_cache import CacheError
 from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
-from pipeline.params import hand_model_path
+from pipeline.params import benchmark_given_shape, hand_model_path
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
@@ -46,12 +47,14 @@ def run(params: dict, timings: dict) -> dict:
     for split in splits:
         check_predictions_hand(PRED_DIR / f"{split}.parquet", hand_path, "params.yaml: hand.model_path")
     mean_pose = mean_train_pose(FRAMES_DIR)
+    given_shape = benchmark_given_shape(params)
     summary: dict = {}
     with atomic_dir(OUT_DIR) as tmp:
         for split in splits:
             t0 = time.perf_counter()
             stats = fit_split(hand, FRAMES_DIR, PRED_DIR / f"{split}.parquet", split, mean_pose,
-                              tmp / f"{split}.parquet", fit, workers=fit.workers, parallel=parallel)
+                              tmp / f"{split}.parquet", fit, workers=fit.workers, parallel=parallel,
+                              given_shape=given_shape)
             summary[split] = {v: round(float((g["fit_error_mm"] * g["frames"]).sum() / g["frames"].sum()), 3)
                               for v, g in stats.groupby("variant")}
             timings[split] = round(time.perf_counter() - t0, 1)

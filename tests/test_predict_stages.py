@@ -13,6 +13,7 @@ import torch
 import yaml
 
 from model.inference_params import FitParams
+from model.fit_mano import template_betas
 from model.model_io import save_model
 from model.predictions import fit_split, mean_train_pose, read_variant_table, read_segment, split_sequences
 from model.scoring import ground_truth_hand, score_split, summary
@@ -47,7 +48,7 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
               "sensor": {"cube": {"sample_points": 2048, "center": [-0.08, -0.01, 0.02]}, "sphere": {"radius": 0.025, "k": 32}},
               "predict": {"splits": ["test", "val"]},
               "fit_mano": {"iterations": 2, "workers": 2},
-              "evaluate": {"methods": [], "splits": ["val", "test"], "workers": 2},
+              "evaluate": {"methods": [], "splits": ["val", "test"], "workers": 2, "given_shape": False},
               "render": {"splits": ["val", "test"], "sequences": 1, "frames": 1, "workers": 2,
                          "video_splits": ["val", "test"]}}
     (root / "params.yaml").write_text(yaml.safe_dump(params))
@@ -109,6 +110,8 @@ def test_fits_and_baseline(ran, open_hand):
         np.testing.assert_allclose(base["joints"].reshape(-1, 21, 3)[:, 0], seg.scene.wrist_pos, atol=2e-6)
         np.testing.assert_allclose(base["hand_pose"], np.tile(mean_pose, (len(seg.traj), 1)), atol=1e-6)
         np.testing.assert_allclose(base["global_orient"], seg.global_orient, atol=1e-6)
+        # not given the shape (this project's evaluate.given_shape): the baseline has the zero shape
+        assert not np.any(fits.loc[("baseline", seg.name), "betas"])
         # the full fit follows its target joints
         target = seqs.set_index(["variant", "sequence"]).loc[("full", seg.name), "joints"]
         fit_err = np.linalg.norm((fits.loc[("full", seg.name), "joints"] - target).reshape(-1, 21, 3), axis=-1)
@@ -121,6 +124,7 @@ def test_eval_json_layout_and_known_values(ran, open_hand):
     frames = root / "data" / "frames"
     scored = json.loads((root / "metrics" / "eval.json").read_text())
     assert list(scored) == ["val", "test"]                      # both held-out splits, keyed by split
+    assert scored["test"]["given_shape"] is False
     out, val = scored["test"], scored["val"]
     assert set(val["per_object"]) == set(split_sequences(frames, "val")["object"])
     assert val["frames"] == int(split_sequences(frames, "val")["frames"].sum())
@@ -195,3 +199,43 @@ def test_worker_processes_give_the_serial_fits_and_scores(ran, open_hand_path, t
     assert list(scores["sequence"]) == [n for n in split_sequences(frames, "test")["sequence"] for _ in range(3)]
     assert {v: summary(scores)[v] for v in ("full", "init_only", "baseline")} == \
         {v: out[v] for v in ("full", "init_only", "baseline")}
+
+
+def test_given_the_shape_every_fit_and_the_baseline_hold_the_segments_true_one(ran, open_hand, tmp_path):
+    """evaluate.given_shape: the fit_mano stage holds every variant's fit at the segment's
+    template shape and builds the baseline with it."""
+    import os
+
+    from stages import fit_mano
+
+    root, _ = ran
+    for d in ("frames", "predictions"):
+        (tmp_path / "data").mkdir(exist_ok=True)
+        (tmp_path / "data" / d).symlink_to(root / "data" / d)
+    params = yaml.safe_load((root / "params.yaml").read_text())
+    params["evaluate"]["given_shape"] = True
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    cwd, threads = os.getcwd(), torch.get_num_threads()
+    os.chdir(tmp_path)
+    torch.set_num_threads(1)
+    try:
+        assert fit_mano.main() == 0
+    finally:
+        os.chdir(cwd)
+        torch.set_num_threads(threads)
+    frames = root / "data" / "frames"
+    shaped = read_variant_table(tmp_path / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])
+    free = read_variant_table(root / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])
+    hand = HandModel(open_hand)
+    for _, seq in split_sequences(frames, "test").iterrows():
+        seg = read_segment(frames, seq)
+        betas = np.tile(template_betas(hand, seq["hand_template"]), (len(seg.traj), 1))
+        assert np.abs(betas).max() > 0.1                      # a subject unlike the zero shape
+        for variant in ("full", "init_only", "baseline"):
+            np.testing.assert_allclose(shaped.loc[(variant, seg.name), "betas"].reshape(betas.shape), betas, atol=1e-6)
+        # the baseline: the same pose and wrist as without the shape, on the subject's hand
+        np.testing.assert_array_equal(shaped.loc[("baseline", seg.name), "hand_pose"],
+                                      free.loc[("baseline", seg.name), "hand_pose"])
+        np.testing.assert_allclose(shaped.loc[("baseline", seg.name), "joints"].reshape(-1, 21, 3)[:, 0],
+                                   seg.scene.wrist_pos, atol=2e-6)
+        assert not np.allclose(shaped.loc[("baseline", seg.name), "joints"], free.loc[("baseline", seg.name), "joints"])
