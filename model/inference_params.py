@@ -1,4 +1,5 @@
-"""The run-time choices of inference (params.yaml ``predict`` and ``fit_mano``).
+"""The run-time choices of inference (params.yaml ``predict`` and ``fit_mano``), and what the
+benchmark gives the methods (``evaluate.given_shape``).
 
 What the networks must be fed (frame rate, sensors, object sample) is not here: it comes from
 the model files (:mod:`model.model_inputs`).
@@ -7,10 +8,11 @@ the model files (:mod:`model.model_inputs`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from model.device import check_device
 from model.fit_mano import FitWeights
-from pipeline.params import dataclass_params
+from pipeline.params import ParamsError, dataclass_params, section
 
 
 @dataclass(frozen=True)
@@ -75,3 +77,13 @@ def inference_params(params: dict) -> InferenceParams:
     return InferenceParams(
         predict=dataclass_params(PredictParams, params.get("predict", {}) or {}, "predict"),
         fit=dataclass_params(FitParams, params.get("fit_mano", {}) or {}, "fit_mano"))
+
+
+def benchmark_given_shape(params: dict[str, Any], source: str = "params.yaml") -> bool:
+    """``evaluate.given_shape`` (default true): whether the benchmark gives every method each
+    held-out segment's true shape (GEARS's initializer reads it, every MANO fit holds it, the
+    mean pose is built with it) -- read by the predict, fit_mano and fit_baseline stages."""
+    value = section(params, "evaluate", source).get("given_shape", True)
+    if not isinstance(value, bool):
+        raise ParamsError(f"{source}: evaluate.given_shape must be true or false, got {value!r}")
+    return value

@@ -49,16 +49,6 @@ def hand_model_path(params: dict[str, Any], source: str = "params.yaml") -> str:
     return path
 
 
-def benchmark_given_shape(params: dict[str, Any], source: str = "params.yaml") -> bool:
-    """``evaluate.given_shape`` (default true): whether the benchmark gives every method each
-    held-out segment's true shape (GEARS's initializer reads it, every MANO fit holds it, the
-    mean pose is built with it) -- read by the predict, fit_mano and fit_baseline stages."""
-    value = section(params, "evaluate", source).get("given_shape", True)
-    if not isinstance(value, bool):
-        raise ParamsError(f"{source}: evaluate.given_shape must be true or false, got {value!r}")
-    return value
-
-
 def _fits(value: Any, hint: Any) -> bool:
     """Whether ``value`` (as read from YAML) fits the annotation ``hint``; annotations other
     than the plain kinds below (bool, int, float, str, None, tuples, unions of them) pass."""

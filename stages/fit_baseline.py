@@ -22,7 +22,7 @@ from pipeline.data.feature_cache import CacheError
 from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
-from pipeline.params import benchmark_given_shape, hand_model_path
+from pipeline.params import hand_model_path
 from model.baselines.common import METHODS
 from stages.foreach import run_stage
 

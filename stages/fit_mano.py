@@ -18,14 +18,14 @@ from pathlib import Path
 import torch
 
 from model.device import resolve_device
-from model.inference_params import inference_params
+from model.inference_params import benchmark_given_shape, inference_params
 from model.predictions import check_predictions_hand, fit_split, mean_train_pose
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import CacheError
 from pipeline.errors import exit_process
 from pipeline.hand.layer import load_hand_model
 from pipeline.parallel import parallel_params
-from pipeline.params import benchmark_given_shape, hand_model_path
+from pipeline.params import hand_model_path
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")

@@ -20,11 +20,12 @@ from pathlib import Path
 
 import torch
 
+from model.inference_params import benchmark_given_shape
 from model.predictions import predict_split
 from model.trained_predictor import load_predictor
 from pipeline.atomic import atomic_dir
 from pipeline.errors import exit_process
-from pipeline.params import benchmark_given_shape, hand_model_path
+from pipeline.params import hand_model_path
 from stages.stage import run_stage
 
 FRAMES_DIR = Path("data/frames")
