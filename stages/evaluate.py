@@ -46,7 +46,7 @@ class EvaluateParams:
     iv_pitch (m), methods (the Table 1 baselines scored beside GEARS, each from
     data/baseline_fits/<method>), workers (processes, one object's segments each), threads
     (torch, per process), given_shape (every method given each segment's true shape: read by
-    the predict, fit_mano and fit_baseline stages, :func:`pipeline.params.benchmark_given_shape`;
+    the predict, fit_mano and fit_baseline stages, :func:`model.inference_params.benchmark_given_shape`;
     recorded here in each split's scores)."""
 
     splits: tuple[str, ...] = ("val", "test")

@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 from model.device import resolve_device
-from model.inference_params import inference_params
+from model.inference_params import benchmark_given_shape, inference_params
 from model.predictions import check_predictions_hand, fit_split
 from pipeline.atomic import atomic_dir
 from pipeline.data.feature_cache import CacheError
