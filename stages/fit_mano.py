@@ -1,12 +1,13 @@
 """DVC stage `fit_mano`: MANO fitted to the predicted joints -> data/fits/.
 
-For every split of data/predictions: one shape and per-frame poses fitted to the ``full`` and
-``init_only`` joints (params ``fit_mano``; the hand kept out of the segment's object by the
-penetration term), and the trivial ``baseline`` (the mean training
+For every split of data/predictions: per-frame poses (and, not given the shape, one shape)
+fitted to the ``full`` and ``init_only`` joints (params ``fit_mano``; the hand kept out of the
+segment's object by the penetration term), and the trivial ``baseline`` (the mean training
 ``hand_pose`` of data/frames, placed at the given wrist with the given global orientation).
 With ``evaluate.given_shape`` every fit holds the segment's true shape and the baseline is
-built with it (otherwise each fit fits one shape and the baseline has the zero shape). The hand (hand.model_path) must be the one the networks were trained with (the
-predictions record its sha256). Writes ``data/fits/{split}.parquet`` (MANO params + fitted joints; vertices are
+built with it; otherwise each fit fits one shape and the baseline has the zero shape. The
+hand (hand.model_path) must be the one the networks were trained with (the predictions record
+its sha256). Writes ``data/fits/{split}.parquet`` (MANO params + fitted joints; vertices are
 rebuilt from the params, see :mod:`model.predictions`) and metrics/fit_mano.json.
 """
 
