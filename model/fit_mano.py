@@ -54,7 +54,7 @@ from pipeline.hand.lbs import blend_shapes, forward_kinematics, pose_offsets, sk
 # 5 s without). Imported with this module, it is compiled by the set-up (gears.bytecode) and
 # loaded once by a stage's fork server, whose pool workers (fits, scoring, the baselines' runs:
 # their job modules import this one) inherit it instead of paying it each
-# (docs/experiments.md, 12-22 "The fits' workers").
+# (docs/experiments.md, 12-22 "The real-motion stages' time").
 PALM_JOINTS = (1, 4, 7, 10)  # finger bases: moved by the root rotation only
 GRID_PITCH = 0.002  # m: lattice of the object's signed distance for the penetration term
 REACH = 0.01        # m: vertices nearer the object than this in some frame enter the term

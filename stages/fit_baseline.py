@@ -42,13 +42,13 @@ def run(params: dict, timings: dict, method: str) -> dict:
         raise CacheError(f"{pred_dir}: no predictions (run predict_baseline@{method})")
     for split in splits:
         check_predictions_hand(pred_dir / f"{split}.parquet", hand_path, "params.yaml: hand.model_path")
+    given_shape = benchmark_given_shape(params)
     summary: dict = {}
     with atomic_dir(Path(f"data/baseline_fits/{method}")) as tmp:
         for split in splits:
             t0 = time.perf_counter()
             stats = fit_split(hand, FRAMES_DIR, pred_dir / f"{split}.parquet", split, None, tmp / f"{split}.parquet",
-                              fit, workers=fit.workers, parallel=parallel, variants=(method,),
-                              given_shape=benchmark_given_shape(params))
+                              fit, workers=fit.workers, parallel=parallel, variants=(method,), given_shape=given_shape)
             summary[split] = round(float((stats["fit_error_mm"] * stats["frames"]).sum() / stats["frames"].sum()), 3)
             timings[split] = round(time.perf_counter() - t0, 1)
     return {"fit_error_mm": summary}

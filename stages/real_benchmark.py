@@ -15,9 +15,9 @@ same with every method given the take's true shape (held fixed in the MANO fit, 
 built with it; an initializer that reads the shape is given it too). The shape-blind part
 scores GEARS, its initializer and the mean pose only: the baselines read no shape, so what
 the shape changes for them is their fit alone, and fitting them twice was most of the stage's
-time (docs/experiments.md, 12-22 "The real-motion stages' time"). ``grasps``: the real takes' grasps against the synthetic
-training data's, a distance per statistic (:mod:`model.grasp_statistics`), drawn in
-plots/real_benchmark/grasps.png. Work data goes to data/real_benchmark/, replaced whole.
+time (docs/experiments.md, 12-22 "The real-motion stages' time"). ``grasps``: the real takes'
+grasps against the synthetic training data's, a distance per statistic
+(:mod:`model.grasp_statistics`), drawn in plots/real_benchmark/grasps.png. Work data goes to data/real_benchmark/, replaced whole.
 """
 
 from __future__ import annotations

@@ -23,6 +23,7 @@ from pipeline.data.sensor_cache import CubeParams, build_cube
 from pipeline.hand.layer import HandModel, load_hand_model
 from pipeline.hand.model_file import read_hand_model
 from tests.oracle_models import oracle_init_net, oracle_inputs, zero_disp_net
+from tests.stage_runs import run_stages
 
 TEST_OBJECT = "box_flat"
 
@@ -58,19 +59,9 @@ def project(tmp_path_factory, tiny_mocap, open_hand, open_hand_path):
 @pytest.fixture(scope="module")
 def ran(project):
     root, local = project
-    import os
-
     from stages import evaluate, fit_mano, predict, render
 
-    cwd, threads = os.getcwd(), torch.get_num_threads()
-    os.chdir(root)
-    torch.set_num_threads(1)
-    try:
-        for stage in (predict, fit_mano, evaluate, render):
-            assert stage.main() == 0
-    finally:
-        os.chdir(cwd)
-        torch.set_num_threads(threads)
+    run_stages(root, predict, fit_mano, evaluate, render)
     return root, local
 
 
@@ -204,8 +195,6 @@ def test_worker_processes_give_the_serial_fits_and_scores(ran, open_hand_path, t
 def test_given_the_shape_every_fit_and_the_baseline_hold_the_segments_true_one(ran, open_hand, tmp_path):
     """evaluate.given_shape: the fit_mano stage holds every variant's fit at the segment's
     template shape and builds the baseline with it."""
-    import os
-
     from stages import fit_mano
 
     root, _ = ran
@@ -215,14 +204,7 @@ def test_given_the_shape_every_fit_and_the_baseline_hold_the_segments_true_one(r
     params = yaml.safe_load((root / "params.yaml").read_text())
     params["evaluate"]["given_shape"] = True
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
-    cwd, threads = os.getcwd(), torch.get_num_threads()
-    os.chdir(tmp_path)
-    torch.set_num_threads(1)
-    try:
-        assert fit_mano.main() == 0
-    finally:
-        os.chdir(cwd)
-        torch.set_num_threads(threads)
+    run_stages(tmp_path, fit_mano)
     frames = root / "data" / "frames"
     shaped = read_variant_table(tmp_path / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])
     free = read_variant_table(root / "data" / "fits" / "test.parquet", "fits").set_index(["variant", "sequence"])

@@ -7,7 +7,6 @@ trained model files)."""
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import open3d as o3d
@@ -30,6 +29,7 @@ from pipeline.hand.layer import HandModel, model_with_template
 from pipeline.hand.model_file import read_hand_model
 from pipeline.params import ParamsError, dataclass_params
 from tests.oracle_models import oracle_init_net, oracle_inputs, zero_disp_net
+from tests.stage_runs import run_stages
 
 CENTER = (-0.08, -0.01, 0.02)
 
@@ -137,14 +137,7 @@ def ran(tmp_path_factory, open_hand, open_hand_path):
     (root / "params.yaml").write_text(yaml.safe_dump(params))
     from stages import size_benchmark
 
-    cwd, threads = os.getcwd(), torch.get_num_threads()
-    os.chdir(root)
-    torch.set_num_threads(1)
-    try:
-        assert size_benchmark.main() == 0
-    finally:
-        os.chdir(cwd)
-        torch.set_num_threads(threads)
+    run_stages(root, size_benchmark)
     return root, local
 
 
